@@ -1,0 +1,136 @@
+"""The open_clip backbone shared by CLIP-RT and CLIP-RT+: loading, text cache and context.
+
+Models come from open_clip's own factory and configs: a model name plus a pretrained tag
+(``ViT-H-14-378-quickgelu`` / ``dfn5b`` in the paper), or a model name plus a local checkpoint
+file, such as the authors' open_clip-format ``.pt`` files (read with ``weights_only=True``,
+so no arbitrary object is unpickled; a DDP ``module.`` prefix is stripped by open_clip).
+This package registers one extra architecture with open_clip, ``clip-rt-tiny``, which has no
+pretrained weights and trains on a CPU in minutes.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import open_clip
+import torch
+import torch.nn.functional as F
+from open_clip.transform import PreprocessCfg, merge_preprocess_dict
+from torch import Tensor, nn
+
+TINY_MODEL = "clip-rt-tiny"
+DEFAULT_INSTRUCTION_PROMPT = "what motion should the robot arm perform to complete the instruction '{instruction}'?"
+
+open_clip.add_model_config(Path(__file__).parent / "model_configs")
+
+
+def resolve_pretrained(model_name: str, pretrained: str | None) -> str | None:
+    """Normalise the ``pretrained`` setting: None for random init.
+
+    A model open_clip knows no weights for (such as ``clip-rt-tiny``) starts from random init
+    whatever tag is given, with a warning, unless ``pretrained`` is an existing checkpoint file.
+    Tags and paths are otherwise checked by open_clip when the weights are loaded, so a saved
+    config stays loadable on a machine that lacks the original checkpoint.
+    """
+    if open_clip.get_model_config(model_name) is None:
+        raise ValueError(f"unknown open_clip model '{model_name}'; known: {', '.join(open_clip.list_models())}")
+    if not pretrained or pretrained.lower() == "none":
+        return None
+    if not open_clip.list_pretrained_tags_by_model(model_name) and not Path(pretrained).is_file():
+        logging.warning("open_clip model '%s' has no pretrained weights; ignoring '%s' (random init)", model_name, pretrained)
+        return None
+    return pretrained
+
+
+def image_preprocess_config(model_name: str, pretrained: str | None) -> PreprocessCfg:
+    """open_clip's image preprocessing for this model and weights (size, mean, std, resize)."""
+    size = open_clip.get_model_config(model_name)["vision_cfg"]["image_size"]
+    cfg = {"size": size}
+    if pretrained and not Path(pretrained).is_file():
+        cfg.update(open_clip.get_pretrained_cfg(model_name, pretrained))
+    return PreprocessCfg(**merge_preprocess_dict(PreprocessCfg(), cfg))
+
+
+class ClipBackbone(nn.Module):
+    """An open_clip model that encodes images, instructions and motion texts.
+
+    Text embeddings used at inference (primitives, instructions) are cached; the cache is
+    dropped whenever the weights may have changed: a training forward, ``load_state_dict``,
+    and moves between devices or dtypes.
+    """
+
+    def __init__(
+        self,
+        model_name: str,
+        pretrained: str | None,
+        instruction_prompt: str,
+        load_weights: bool = True,
+        logit_bias_init: float | None = None,
+    ):
+        super().__init__()
+        self.clip = open_clip.create_model(
+            model_name, pretrained=pretrained if load_weights else None, init_logit_bias=logit_bias_init
+        )
+        if logit_bias_init is not None:  # open_clip zero-fills a bias a CLIP checkpoint lacks
+            with torch.no_grad():
+                self.clip.logit_bias.fill_(logit_bias_init)
+        self.tokenizer = open_clip.get_tokenizer(model_name)
+        self.instruction_prompt = instruction_prompt
+        self._text_cache: dict[tuple[str, ...], Tensor] = {}
+        self.register_load_state_dict_post_hook(lambda module, _keys: module.invalidate_cache())
+
+    @property
+    def embed_dim(self) -> int:
+        return self.clip.text_projection.shape[1]
+
+    @property
+    def logit_scale(self) -> Tensor:
+        return self.clip.logit_scale
+
+    @property
+    def logit_bias(self) -> Tensor | None:
+        return self.clip.logit_bias
+
+    def invalidate_cache(self) -> None:
+        self._text_cache.clear()
+
+    def _apply(self, fn, recurse: bool = True):  # noqa: ANN001 (torch's signature)
+        self.invalidate_cache()
+        return super()._apply(fn, recurse)
+
+    def prompt(self, instruction: str) -> str:
+        """The paper's instruction prompt around a lower-cased instruction."""
+        return self.instruction_prompt.format(instruction=instruction.strip().lower())
+
+    def encode_image(self, images: Tensor) -> Tensor:
+        """Raw (unnormalised) image embeddings of CLIP-preprocessed images (B, 3, S, S)."""
+        return self.clip.encode_image(images)
+
+    def encode_text(self, texts: list[str]) -> Tensor:
+        """Raw text embeddings; each distinct string is encoded once."""
+        unique = list(dict.fromkeys(texts))
+        device = self.clip.logit_scale.device
+        embeddings = self.clip.encode_text(self.tokenizer(unique).to(device))
+        if len(unique) == len(texts):
+            return embeddings
+        position = {text: i for i, text in enumerate(unique)}
+        return embeddings[torch.tensor([position[t] for t in texts], device=device)]
+
+    def encode_instructions(self, instructions: list[str]) -> Tensor:
+        return self.encode_text([self.prompt(i) for i in instructions])
+
+    @torch.no_grad()
+    def cached_text(self, texts: tuple[str, ...]) -> Tensor:
+        """Raw embeddings of ``texts`` for inference, computed once per distinct tuple."""
+        if texts not in self._text_cache:
+            self._text_cache[texts] = self.encode_text(list(texts))
+        return self._text_cache[texts]
+
+    def cached_instructions(self, instructions: list[str]) -> Tensor:
+        return self.cached_text(tuple(self.prompt(i) for i in instructions))
+
+    @staticmethod
+    def context(image_embedding: Tensor, instruction_embedding: Tensor) -> Tensor:
+        """c = f(v) + g(l), L2-normalised (equation 2 of the paper, and the authors' later release)."""
+        return F.normalize(image_embedding + instruction_embedding, dim=-1)

@@ -1,0 +1,1 @@
+"""CLIP-RT policy: configuration, model and processors, following LeRobot's layout."""

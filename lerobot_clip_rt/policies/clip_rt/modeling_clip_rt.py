@@ -1,0 +1,197 @@
+"""CLIP-RT (paper Section III-B): contrastive imitation learning over language motion primitives.
+
+Training pulls the context ``c = f(image) + g(prompt(instruction))`` towards the embedding of the
+frame's natural-language supervision and away from the other supervisions of the batch
+(``lerobot_clip_rt.loss``). At inference the context is scored against every primitive of the
+motion vocabulary; the best one is executed through its lookup action.
+"""
+
+from __future__ import annotations
+
+import random
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from lerobot.policies.pretrained import PreTrainedPolicy
+from torch import Tensor
+from torchvision.transforms import v2
+
+from lerobot_clip_rt.backbone import ClipBackbone
+from lerobot_clip_rt.loss import contrastive_imitation_loss, motion_keys_from
+from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipRTConfig
+from lerobot_clip_rt.supervision import SupervisionTable
+from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, NO_MOTION, MotionVocabulary, sample_paraphrase
+
+ACTION = "action"
+TASK = "task"
+INDEX = "index"
+
+
+class ClipRTPolicy(PreTrainedPolicy):
+    """CLIP-RT as a LeRobot policy.
+
+    ``select_action`` encodes only the image per step: the primitive embeddings and each
+    instruction's embedding come from the backbone's cache.
+    """
+
+    config_class = ClipRTConfig
+    name = "clip_rt"
+
+    def __init__(
+        self,
+        config: ClipRTConfig,
+        dataset_meta: Any | None = None,
+        load_backbone_weights: bool = True,
+        **kwargs: Any,
+    ):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.backbone = ClipBackbone(
+            config.clip_model,
+            config.clip_pretrained,
+            config.instruction_prompt,
+            load_weights=load_backbone_weights,
+            logit_bias_init=config.logit_bias_init,
+        )
+        self.supervision = SupervisionTable.from_dataset_root(dataset_meta.root) if dataset_meta is not None else None
+        image_size = self.backbone.clip.visual.image_size
+        self._train_crop = v2.RandomResizedCrop(image_size, scale=config.train_crop_scale, antialias=True)
+        self.set_vocabulary(
+            MotionVocabulary.from_json(config.primitives_path) if config.primitives_path else MotionVocabulary.default()
+        )
+        self.reset()
+
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path, *, config: ClipRTConfig | None = None, **kwargs: Any):  # noqa: ANN001
+        """Load a saved policy; the backbone is built without fetching its original weights."""
+        return super().from_pretrained(pretrained_name_or_path, config=config, load_backbone_weights=False, **kwargs)
+
+    # ------------------------------------------------------------------------------ vocabulary
+
+    def set_vocabulary(self, vocabulary: MotionVocabulary) -> None:
+        """Score a new list of primitives from now on (actions are language: no retraining)."""
+        action_dim = self.config.output_features[ACTION].shape[0]
+        table = vocabulary.actions_for(action_dim)
+        self.vocabulary = vocabulary
+        self._has_paraphrases = vocabulary.texts == MotionVocabulary.default().texts
+        # The gripper command of folded 8D primitives (-1 keep) is resolved against a running state.
+        self._resolves_gripper = vocabulary.action_dim == 8 and action_dim == 7
+        device = self.backbone.logit_scale.device
+        self.register_buffer("action_table", torch.as_tensor(table, device=device), persistent=False)
+
+    def reset(self) -> None:
+        """Forget the per-episode gripper state (used when 8D primitives drive a 7D env)."""
+        self._gripper_state: Tensor | None = None
+
+    # ------------------------------------------------------------------------------ training
+
+    def get_optim_params(self) -> list[dict[str, Any]]:
+        """No weight decay on norms, biases and the logit scale/bias (as the authors train)."""
+        decay, no_decay = [], []
+        for name, param in self.named_parameters():
+            if not param.requires_grad:
+                continue
+            exempt = param.ndim < 2 or "logit_" in name or ".ln" in name or "bias" in name
+            (no_decay if exempt else decay).append(param)
+        return [{"params": decay}, {"params": no_decay, "weight_decay": 0.0}]
+
+    def supervision_targets(self, batch: dict[str, Any]) -> tuple[list[str], Tensor]:
+        """Supervision text and primitive id (NO_MOTION if none) of every frame in the batch.
+
+        The dataset's own text is used where a frame has one; elsewhere a paraphrase of the
+        frame's primitive is drawn anew each time the frame is seen.
+        """
+        actions = batch[ACTION]
+        size = len(actions)
+        texts, motion_ids = [""] * size, np.full(size, NO_MOTION, dtype=np.int64)
+        if self.supervision is not None:
+            if INDEX not in batch:
+                raise KeyError("the batch has no 'index'; it is needed to look up the dataset's supervision")
+            texts, motion_ids = self.supervision.lookup(batch[INDEX].cpu().numpy().reshape(-1))
+            motion_ids = motion_ids.copy()
+        unknown = motion_ids == NO_MOTION
+        if unknown.any():
+            motion_ids[unknown] = self.vocabulary.match_actions(actions[torch.from_numpy(unknown)].cpu().numpy())
+        for i, text in enumerate(texts):
+            if text:
+                continue
+            if motion_ids[i] == NO_MOTION:
+                where = f"frame index {int(batch[INDEX][i])}" if INDEX in batch else f"batch row {i}"
+                raise ValueError(f"{where}: no supervision text and its action matches no primitive")
+            pid = int(motion_ids[i])
+            texts[i] = sample_paraphrase(pid, random) if self._has_paraphrases else self.vocabulary.texts[pid]
+        return texts, torch.from_numpy(motion_ids).to(actions.device)
+
+    def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
+        self.backbone.invalidate_cache()  # the weights are about to change
+        images = batch[self.config.camera_key]
+        if self.training:
+            images = torch.stack([self._train_crop(image) for image in images])
+        texts, motion_ids = self.supervision_targets(batch)
+        context = self.backbone.context(
+            self.backbone.encode_image(images), self.backbone.encode_instructions(_tasks(batch))
+        )
+        supervision = F.normalize(self.backbone.encode_text(texts), dim=-1)
+        keys = motion_keys_from(motion_ids, batch[ACTION])
+        loss = contrastive_imitation_loss(
+            context, supervision, keys, self.backbone.logit_scale, self.backbone.logit_bias
+        )
+        with torch.no_grad():
+            best = (context @ supervision.T).argmax(dim=1)
+            accuracy = (keys[best] == keys).float().mean().item()
+        return loss, {"retrieval_accuracy": accuracy, "logit_scale": self.backbone.logit_scale.exp().item()}
+
+    # ------------------------------------------------------------------------------ inference
+
+    @torch.no_grad()
+    def score_primitives(self, batch: dict[str, Any]) -> Tensor:
+        """(B, P) probability of every primitive given the image and the instruction.
+
+        ``sigmoid(scale * cos(c, z) + bias)``: the quantity the loss trains. Row order follows
+        ``self.vocabulary.texts``; collaboration (LLM guidance) and plots consume it.
+        """
+        context = self.backbone.context(
+            self.backbone.encode_image(batch[self.config.camera_key]),
+            self.backbone.cached_instructions(_tasks(batch)),
+        )
+        primitives = F.normalize(self.backbone.cached_text(self.vocabulary.texts), dim=-1)
+        logits = self.backbone.logit_scale.clamp(max=np.log(100.0)).exp() * context @ primitives.T
+        if self.backbone.logit_bias is not None:
+            logits = logits + self.backbone.logit_bias
+        return torch.sigmoid(logits)
+
+    def rank_primitives(self, batch: dict[str, Any]) -> list[list[tuple[str, float]]]:
+        """Per batch row, every primitive text with its score, best first."""
+        scores = self.score_primitives(batch).cpu()
+        order = scores.argsort(dim=1, descending=True)
+        return [[(self.vocabulary.texts[j], float(row[j])) for j in idx] for row, idx in zip(scores, order, strict=True)]
+
+    def actions_of(self, primitive_ids: Tensor) -> Tensor:
+        """Lookup actions of chosen primitives, in the dataset's action space."""
+        actions = self.action_table[primitive_ids].clone()
+        if self._resolves_gripper:
+            if self._gripper_state is None or len(self._gripper_state) != len(actions):
+                self._gripper_state = torch.ones(len(actions), device=actions.device)
+            command = actions[:, 6]
+            self._gripper_state = torch.where(command == GRIPPER_KEEP, self._gripper_state, (command > 0.5).float())
+            actions[:, 6] = self._gripper_state
+        return actions
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
+        return self.select_action(batch)[:, None]
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
+        """(B, action_dim): the lookup action of the best-scoring primitive."""
+        return self.actions_of(self.score_primitives(batch).argmax(dim=1))
+
+
+def _tasks(batch: dict[str, Any]) -> list[str]:
+    if TASK not in batch:
+        raise KeyError("the batch has no 'task': CLIP-RT needs the instruction (set the env's task_description)")
+    tasks = batch[TASK]
+    return [tasks] if isinstance(tasks, str) else list(tasks)

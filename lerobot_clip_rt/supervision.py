@@ -1,0 +1,67 @@
+"""Per-frame natural-language supervision stored in a LeRobotDataset, and how training reads it.
+
+Datasets written by this project carry two columns beside ``action``:
+
+* ``supervision`` (string): what a person or an LLM said at that frame ("move left a lot"),
+  or "" where nobody said anything (the policy then draws a fresh paraphrase every time);
+* ``motion_id`` (int64): the primitive id (Appendix B order) of the frame's action, or -1.
+
+LeRobot's preprocessor drops dataset columns that are not ``observation.*`` or ``action``
+before the policy sees a batch, but it keeps the global frame ``index``. The policy therefore
+reads these columns once from the dataset's parquet files and looks them up by ``index``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from lerobot_clip_rt.vocabulary import NO_MOTION
+
+SUPERVISION_KEY = "supervision"
+MOTION_ID_KEY = "motion_id"
+
+SUPERVISION_FEATURES = {
+    SUPERVISION_KEY: {"dtype": "string", "shape": (1,), "names": None},
+    MOTION_ID_KEY: {"dtype": "int64", "shape": (1,), "names": None},
+}
+"""LeRobotDataset feature specs of the two supervision columns."""
+
+
+@dataclass(frozen=True)
+class SupervisionTable:
+    """Supervision text and motion id of every frame, indexed by the global frame ``index``."""
+
+    texts: np.ndarray
+    motion_ids: np.ndarray
+
+    @classmethod
+    def from_dataset_root(cls, root: str | Path) -> SupervisionTable | None:
+        """Read the columns from ``root/data/**/*.parquet``; None when the dataset has neither."""
+        files = sorted(Path(root, "data").glob("**/*.parquet"))
+        if not files:
+            raise FileNotFoundError(f"no parquet files under {Path(root, 'data')}")
+        schema = pq.read_schema(files[0])
+        columns = [c for c in (SUPERVISION_KEY, MOTION_ID_KEY) if c in schema.names]
+        if not columns:
+            return None
+        parts = [pq.read_table(f, columns=["index", *columns]) for f in files]
+        size = max(int(pc.max(p["index"]).as_py()) for p in parts if p.num_rows) + 1
+        texts = np.full(size, "", dtype=object)
+        motion_ids = np.full(size, NO_MOTION, dtype=np.int64)
+        for part in parts:
+            index = part["index"].to_numpy()
+            if SUPERVISION_KEY in columns:
+                texts[index] = part[SUPERVISION_KEY].fill_null("").to_numpy(zero_copy_only=False)
+            if MOTION_ID_KEY in columns:
+                motion_ids[index] = part[MOTION_ID_KEY].fill_null(NO_MOTION).to_numpy()
+        return cls(texts, motion_ids)
+
+    def lookup(self, index: np.ndarray) -> tuple[list[str], np.ndarray]:
+        if index.max(initial=0) >= len(self.texts):
+            raise IndexError(f"frame index {int(index.max())} is outside the supervision table ({len(self.texts)} frames)")
+        return list(self.texts[index]), self.motion_ids[index]

@@ -1,0 +1,60 @@
+"""Shared fixtures: a tiny real LeRobotDataset with CLIP-RT supervision columns."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from lerobot_clip_rt.supervision import SUPERVISION_FEATURES  # noqa: E402
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS  # noqa: E402
+
+IMAGE_KEY = "observation.images.image"
+TASKS = ("point at the red cup", "push the blue dice")
+
+
+def write_tiny_dataset(root: Path, episodes: int = 2, frames: int = 10, seed: int = 0) -> Path:
+    """Episodes whose image colour tells the motion: a red frame means "left", a blue one "right".
+
+    Every other frame carries a human-style supervision text; the rest leave it empty so the
+    policy has to draw paraphrases.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    features = {
+        IMAGE_KEY: {"dtype": "image", "shape": (32, 32, 3), "names": ["height", "width", "channels"]},
+        "observation.state": {"dtype": "float32", "shape": (8,), "names": None},
+        "action": {"dtype": "float32", "shape": (8,), "names": None},
+        **SUPERVISION_FEATURES,
+    }
+    dataset = LeRobotDataset.create("local/clip_rt_tiny", fps=10, features=features, root=root, use_videos=False)
+    rng = np.random.default_rng(seed)
+    left, right = PRIMITIVE_TEXTS.index("move arm to the left by 5cm"), PRIMITIVE_TEXTS.index("move arm to the right by 5cm")
+    for episode in range(episodes):
+        for t in range(frames):
+            pid = left if (t + episode) % 2 == 0 else right
+            image = rng.integers(0, 40, (32, 32, 3), dtype=np.uint8)
+            image[..., 0 if pid == left else 2] += 200
+            dataset.add_frame(
+                {
+                    IMAGE_KEY: image,
+                    "observation.state": np.zeros(8, dtype=np.float32),
+                    "action": LOOKUP_TABLE[pid].copy(),
+                    "supervision": "move left a bit" if (pid == left and t % 4 == 0) else "",
+                    "motion_id": np.array([pid], dtype=np.int64),
+                    "task": TASKS[episode % len(TASKS)],
+                }
+            )
+        dataset.save_episode()
+    dataset.finalize()
+    return root
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_tiny_dataset(tmp_path_factory.mktemp("data") / "tiny")
