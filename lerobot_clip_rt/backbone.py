@@ -38,7 +38,9 @@ def resolve_pretrained(model_name: str, pretrained: str | None) -> str | None:
     if not pretrained or pretrained.lower() == "none":
         return None
     if not open_clip.list_pretrained_tags_by_model(model_name) and not Path(pretrained).is_file():
-        logging.warning("open_clip model '%s' has no pretrained weights; ignoring '%s' (random init)", model_name, pretrained)
+        logging.warning(
+            "open_clip model '%s' has no pretrained weights; ignoring '%s' (random init)", model_name, pretrained
+        )
         return None
     return pretrained
 
@@ -95,7 +97,7 @@ class ClipBackbone(nn.Module):
     def invalidate_cache(self) -> None:
         self._text_cache.clear()
 
-    def _apply(self, fn, recurse: bool = True):  # noqa: ANN001 (torch's signature)
+    def _apply(self, fn, recurse: bool = True):
         self.invalidate_cache()
         return super()._apply(fn, recurse)
 

@@ -63,5 +63,7 @@ class SupervisionTable:
 
     def lookup(self, index: np.ndarray) -> tuple[list[str], np.ndarray]:
         if index.max(initial=0) >= len(self.texts):
-            raise IndexError(f"frame index {int(index.max())} is outside the supervision table ({len(self.texts)} frames)")
+            raise IndexError(
+                f"frame index {int(index.max())} is outside the supervision table ({len(self.texts)} frames)"
+            )
         return list(self.texts[index]), self.motion_ids[index]

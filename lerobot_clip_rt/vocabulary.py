@@ -62,9 +62,7 @@ def _position_texts(negative: str, positive: str) -> list[str]:
 
 
 def _rotation_texts(negative: str, positive: str) -> list[str]:
-    return [negative.format(d) for d in reversed(ROTATION_STEPS_DEG)] + [
-        positive.format(d) for d in ROTATION_STEPS_DEG
-    ]
+    return [negative.format(d) for d in reversed(ROTATION_STEPS_DEG)] + [positive.format(d) for d in ROTATION_STEPS_DEG]
 
 
 # One entry per controlled 8D dimension, in the paper's order, with the canonical texts of its
@@ -136,48 +134,129 @@ _VAGUE_WORDS = (
 
 # Phrasings of each direction. Position and rotation use "{amount}" for the magnitude phrase.
 _POSITION_VERBS: dict[tuple[int, int], tuple[str, ...]] = {
-    (0, -1): ("move arm back", "move the arm backward", "pull the arm back", "move the gripper back",
-              "shift the arm backward", "bring the arm back toward you", "retract the arm", "move back"),
-    (0, 1): ("move arm forward", "move the arm forward", "push the arm forward", "move the gripper forward",
-             "shift the arm forward", "move the arm away from you", "extend the arm", "move forward"),
-    (1, -1): ("move arm to the right", "move the arm right", "shift the arm to the right",
-              "move the gripper to the right", "slide the arm right", "go to the right", "move right",
-              "shift right"),
-    (1, 1): ("move arm to the left", "move the arm left", "shift the arm to the left",
-             "move the gripper to the left", "slide the arm left", "go to the left", "move left",
-             "shift left"),
-    (2, -1): ("lower arm", "lower the arm", "move the arm down", "move the gripper down",
-              "bring the arm down", "lower the gripper", "move down", "go down"),
-    (2, 1): ("raise arm up", "raise the arm", "move the arm up", "move the gripper up", "lift the arm",
-             "lift the gripper", "move up", "go up"),
+    (0, -1): (
+        "move arm back",
+        "move the arm backward",
+        "pull the arm back",
+        "move the gripper back",
+        "shift the arm backward",
+        "bring the arm back toward you",
+        "retract the arm",
+        "move back",
+    ),
+    (0, 1): (
+        "move arm forward",
+        "move the arm forward",
+        "push the arm forward",
+        "move the gripper forward",
+        "shift the arm forward",
+        "move the arm away from you",
+        "extend the arm",
+        "move forward",
+    ),
+    (1, -1): (
+        "move arm to the right",
+        "move the arm right",
+        "shift the arm to the right",
+        "move the gripper to the right",
+        "slide the arm right",
+        "go to the right",
+        "move right",
+        "shift right",
+    ),
+    (1, 1): (
+        "move arm to the left",
+        "move the arm left",
+        "shift the arm to the left",
+        "move the gripper to the left",
+        "slide the arm left",
+        "go to the left",
+        "move left",
+        "shift left",
+    ),
+    (2, -1): (
+        "lower arm",
+        "lower the arm",
+        "move the arm down",
+        "move the gripper down",
+        "bring the arm down",
+        "lower the gripper",
+        "move down",
+        "go down",
+    ),
+    (2, 1): (
+        "raise arm up",
+        "raise the arm",
+        "move the arm up",
+        "move the gripper up",
+        "lift the arm",
+        "lift the gripper",
+        "move up",
+        "go up",
+    ),
 }
 
 # Rotation phrasings. Appendix C's examples read "roll ... to the left" as clockwise (+) and
 # "yaw ... to the left" as counterclockwise (-); both readings are kept as printed.
-_CW, _CCW = ("clockwise",), ("counterclockwise", "anticlockwise")
 _ROTATION_VERBS: dict[tuple[int, int], tuple[str, ...]] = {
-    (3, -1): tuple(f"roll arm {{deg}} degrees {d}" for d in _CCW)
-    + ("roll the arm {deg} degrees counterclockwise", "roll the arm to the right{amount}"),
-    (3, 1): tuple(f"roll arm {{deg}} degrees {d}" for d in _CW)
-    + ("roll the arm {deg} degrees clockwise", "roll the arm to the left{amount}"),
+    (3, -1): (
+        "roll arm {deg} degrees counterclockwise",
+        "roll arm {deg} degrees anticlockwise",
+        "roll the arm {deg} degrees counterclockwise",
+        "roll the arm to the right{amount}",
+    ),
+    (3, 1): (
+        "roll arm {deg} degrees clockwise",
+        "roll the arm {deg} degrees clockwise",
+        "roll the arm to the left{amount}",
+    ),
     (4, -1): ("tilt arm up {deg} degrees", "pitch the arm up by {deg} degrees", "tilt end effector up{amount}"),
-    (4, 1): ("tilt arm down {deg} degrees", "pitch the arm down by {deg} degrees",
-             "tilt end effector down{amount}"),
-    (5, -1): tuple(f"yaw arm {{deg}} degrees {d}" for d in _CCW)
-    + ("turn the arm {deg} degrees counterclockwise", "yaw arm to the left{amount}"),
-    (5, 1): tuple(f"yaw arm {{deg}} degrees {d}" for d in _CW)
-    + ("turn the arm {deg} degrees clockwise", "yaw arm to the right{amount}"),
-    (6, -1): tuple(f"rotate gripper {{deg}} degrees {d}" for d in _CCW)
-    + ("twist the gripper {deg} degrees counterclockwise", "turn the gripper to the left{amount}"),
-    (6, 1): tuple(f"rotate gripper {{deg}} degrees {d}" for d in _CW)
-    + ("twist the gripper {deg} degrees clockwise", "turn the gripper to the right{amount}"),
+    (4, 1): ("tilt arm down {deg} degrees", "pitch the arm down by {deg} degrees", "tilt end effector down{amount}"),
+    (5, -1): (
+        "yaw arm {deg} degrees counterclockwise",
+        "yaw arm {deg} degrees anticlockwise",
+        "turn the arm {deg} degrees counterclockwise",
+        "yaw arm to the left{amount}",
+    ),
+    (5, 1): (
+        "yaw arm {deg} degrees clockwise",
+        "turn the arm {deg} degrees clockwise",
+        "yaw arm to the right{amount}",
+    ),
+    (6, -1): (
+        "rotate gripper {deg} degrees counterclockwise",
+        "rotate gripper {deg} degrees anticlockwise",
+        "twist the gripper {deg} degrees counterclockwise",
+        "turn the gripper to the left{amount}",
+    ),
+    (6, 1): (
+        "rotate gripper {deg} degrees clockwise",
+        "twist the gripper {deg} degrees clockwise",
+        "turn the gripper to the right{amount}",
+    ),
 }
 
 _GRIPPER_PHRASES = {
-    CLOSE_PRIMITIVE: ("close the gripper", "close gripper", "grasp the object", "grab it", "shut the gripper",
-                      "close the fingers", "squeeze the gripper shut", "grip it"),
-    OPEN_PRIMITIVE: ("open the gripper", "open gripper", "release the object", "let go", "open the fingers",
-                     "release it", "drop it", "open the hand"),
+    CLOSE_PRIMITIVE: (
+        "close the gripper",
+        "close gripper",
+        "grasp the object",
+        "grab it",
+        "shut the gripper",
+        "close the fingers",
+        "squeeze the gripper shut",
+        "grip it",
+    ),
+    OPEN_PRIMITIVE: (
+        "open the gripper",
+        "open gripper",
+        "release the object",
+        "let go",
+        "open the fingers",
+        "release it",
+        "drop it",
+        "open the hand",
+    ),
 }
 
 
@@ -251,6 +330,9 @@ def label_actions_7d(actions: np.ndarray) -> np.ndarray:
     3. the value is binned with right-closed intervals into one of 8 granularities;
     4. a gripper change ``g[t+1] - g[t]`` (0 at the last step) beyond 0.5 makes the step
        "open the gripper" (positive) or "close the gripper" (negative), overriding 1-3.
+
+    The thresholds are strict, so a step of exactly 1 cm (or the table's 0.0872 rad) is not a
+    motion: the 1 cm / 5 degree types come from values in (0.01, 0.03] m / (0.08727, 0.1746] rad.
     """
     actions = np.asarray(actions, dtype=np.float64)
     if actions.ndim != 2 or actions.shape[1] != 7:
@@ -313,7 +395,7 @@ def actions8_to_actions7(actions8: np.ndarray, initial_gripper: float = GRIPPER_
     return actions7
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MotionVocabulary:
     """An ordered list of language motion primitives with their lookup actions.
 

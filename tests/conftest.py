@@ -11,8 +11,8 @@ import pytest
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from lerobot_clip_rt.supervision import SUPERVISION_FEATURES  # noqa: E402
-from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS  # noqa: E402
+from lerobot_clip_rt.supervision import SUPERVISION_FEATURES
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS
 
 IMAGE_KEY = "observation.images.image"
 TASKS = ("point at the red cup", "push the blue dice")
@@ -34,7 +34,10 @@ def write_tiny_dataset(root: Path, episodes: int = 2, frames: int = 10, seed: in
     }
     dataset = LeRobotDataset.create("local/clip_rt_tiny", fps=10, features=features, root=root, use_videos=False)
     rng = np.random.default_rng(seed)
-    left, right = PRIMITIVE_TEXTS.index("move arm to the left by 5cm"), PRIMITIVE_TEXTS.index("move arm to the right by 5cm")
+    left, right = (
+        PRIMITIVE_TEXTS.index("move arm to the left by 5cm"),
+        PRIMITIVE_TEXTS.index("move arm to the right by 5cm"),
+    )
     for episode in range(episodes):
         for t in range(frames):
             pid = left if (t + episode) % 2 == 0 else right

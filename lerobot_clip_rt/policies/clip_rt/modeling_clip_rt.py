@@ -65,7 +65,7 @@ class ClipRTPolicy(PreTrainedPolicy):
         self.reset()
 
     @classmethod
-    def from_pretrained(cls, pretrained_name_or_path, *, config: ClipRTConfig | None = None, **kwargs: Any):  # noqa: ANN001
+    def from_pretrained(cls, pretrained_name_or_path, *, config: ClipRTConfig | None = None, **kwargs: Any):
         """Load a saved policy; the backbone is built without fetching its original weights."""
         return super().from_pretrained(pretrained_name_or_path, config=config, load_backbone_weights=False, **kwargs)
 
@@ -167,7 +167,9 @@ class ClipRTPolicy(PreTrainedPolicy):
         """Per batch row, every primitive text with its score, best first."""
         scores = self.score_primitives(batch).cpu()
         order = scores.argsort(dim=1, descending=True)
-        return [[(self.vocabulary.texts[j], float(row[j])) for j in idx] for row, idx in zip(scores, order, strict=True)]
+        return [
+            [(self.vocabulary.texts[j], float(row[j])) for j in idx] for row, idx in zip(scores, order, strict=True)
+        ]
 
     def actions_of(self, primitive_ids: Tensor) -> Tensor:
         """Lookup actions of chosen primitives, in the dataset's action space."""

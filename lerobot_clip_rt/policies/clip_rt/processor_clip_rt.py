@@ -78,7 +78,9 @@ class ClipImageProcessorStep(ObservationProcessorStep):
         observation = features.get(PipelineFeatureType.OBSERVATION, {})
         if self.image_key in observation:
             feature = observation[self.image_key]
-            observation[self.image_key] = PolicyFeature(type=feature.type, shape=(feature.shape[0], self.size, self.size))
+            observation[self.image_key] = PolicyFeature(
+                type=feature.type, shape=(feature.shape[0], self.size, self.size)
+            )
         return features
 
 

@@ -1,0 +1,167 @@
+"""CLIP-RT policy on real LeRobot machinery: processors, supervision lookup, caching, checkpoints."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import open_clip
+import pytest
+import torch
+from conftest import IMAGE_KEY
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+from lerobot_clip_rt import ClipRTConfig
+from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary, phrase_to_primitive
+
+
+def _features(action_dim: int = 8) -> dict:
+    return {
+        "input_features": {IMAGE_KEY: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 32, 32))},
+        "output_features": {"action": PolicyFeature(type=FeatureType.ACTION, shape=(action_dim,))},
+    }
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_dataset):
+    dataset = LeRobotDataset("local/clip_rt_tiny", root=tiny_dataset)
+    config = ClipRTConfig(clip_model="clip-rt-tiny", device="cpu")
+    policy = make_policy(config, ds_meta=dataset.meta)
+    preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=dataset.meta.stats)
+    return dataset, policy, preprocessor, postprocessor
+
+
+def _batch(dataset, indices, preprocessor):
+    items = [dataset[i] for i in indices]
+    batch = torch.utils.data.default_collate(items)
+    return preprocessor(batch)
+
+
+def test_processor_applies_open_clip_preprocessing(trained):
+    dataset, _, preprocessor, _ = trained
+    batch = _batch(dataset, [0, 1], preprocessor)
+    image = batch[IMAGE_KEY]
+    assert image.shape == (2, 3, 96, 96)
+    # CLIP mean/std, not ImageNet's: recover the raw pixel mean through CLIP's statistics.
+    raw = dataset[0][IMAGE_KEY]
+    mean = torch.tensor(open_clip.OPENAI_DATASET_MEAN).view(3, 1, 1)
+    std = torch.tensor(open_clip.OPENAI_DATASET_STD).view(3, 1, 1)
+    restored = image[0] * std + mean
+    assert torch.allclose(restored.mean(dim=(1, 2)), raw.mean(dim=(1, 2)), atol=0.02)
+    names = [step.__class__.__name__ for step in preprocessor.steps]
+    assert names.index("ClipImageProcessorStep") < names.index("NormalizerProcessorStep")
+
+
+def test_supervision_comes_from_the_dataset_or_fresh_paraphrases(trained):
+    dataset, policy, preprocessor, _ = trained
+    batch = _batch(dataset, list(range(10)), preprocessor)
+    texts, motion_ids = policy.supervision_targets(batch)
+    for i, (text, pid) in enumerate(zip(texts, motion_ids.tolist(), strict=True)):
+        stored = dataset[i]["supervision"]
+        assert pid == int(dataset[i]["motion_id"])
+        if stored:
+            assert text == stored
+        else:
+            assert phrase_to_primitive()[text.lower()] == pid
+    # Paraphrases are redrawn on every visit.
+    draws = {policy.supervision_targets(batch)[0][1] for _ in range(20)}
+    assert len(draws) > 1
+
+
+def test_training_forward_and_cache_invalidation(trained):
+    dataset, policy, preprocessor, _ = trained
+    batch = _batch(dataset, list(range(8)), preprocessor)
+    policy.eval()
+    policy.select_action(batch)
+    assert policy.backbone._text_cache
+    policy.train()
+    loss, info = policy.forward(batch)
+    assert loss.ndim == 0 and loss.item() > 0 and 0 <= info["retrieval_accuracy"] <= 1
+    assert not policy.backbone._text_cache, "a training forward must drop cached text embeddings"
+    policy.eval()
+    policy.select_action(batch)
+    policy.load_state_dict(policy.state_dict())
+    assert not policy.backbone._text_cache, "loading weights must drop cached text embeddings"
+
+
+def test_select_action_returns_lookup_vectors_and_ranks(trained):
+    dataset, policy, preprocessor, postprocessor = trained
+    policy.eval()
+    batch = _batch(dataset, [0, 5], preprocessor)
+    action = postprocessor(policy.select_action(batch))
+    assert action.shape == (2, 8)
+    for row in action.numpy():
+        assert np.isclose(LOOKUP_TABLE, row, atol=1e-6).all(axis=1).any()
+    ranked = policy.rank_primitives(batch)
+    assert len(ranked) == 2 and len(ranked[0]) == len(PRIMITIVE_TEXTS)
+    scores = [s for _, s in ranked[0]]
+    assert scores == sorted(scores, reverse=True)
+    best = PRIMITIVE_TEXTS.index(ranked[0][0][0])
+    np.testing.assert_allclose(action[0].numpy(), LOOKUP_TABLE[best])
+
+
+def test_custom_primitives_at_inference_without_retraining(trained, tmp_path):
+    dataset, policy, preprocessor, _ = trained
+    policy.eval()
+    subset = MotionVocabulary(("move arm to the left by 5cm", "wiggle"), np.array([LOOKUP_TABLE[13], LOOKUP_TABLE[0]]))
+    policy.set_vocabulary(subset)
+    try:
+        actions = policy.select_action(_batch(dataset, [0, 1, 2], preprocessor))
+        for row in actions.numpy():
+            assert any(np.allclose(row, a) for a in subset.actions)
+        assert policy.score_primitives(_batch(dataset, [0], preprocessor)).shape == (1, 2)
+    finally:
+        policy.set_vocabulary(MotionVocabulary.default())
+
+
+def test_seven_dim_env_gets_folded_actions_with_tracked_gripper():
+    policy = ClipRTPolicy(ClipRTConfig(clip_model="clip-rt-tiny", device="cpu", **_features(action_dim=7)))
+    close, rotate = (
+        PRIMITIVE_TEXTS.index("close the gripper"),
+        PRIMITIVE_TEXTS.index("rotate gripper 45 degrees clockwise"),
+    )
+    out = policy.actions_of(torch.tensor([rotate, close]))
+    np.testing.assert_allclose(out[0].numpy(), [0, 0, 0, 0, 0, 0.7854, 1.0], atol=1e-6)
+    assert out[1, 6] == 0.0
+    assert policy.actions_of(torch.tensor([rotate, rotate]))[1, 6] == 0.0, "the gripper stays closed on 'keep'"
+    policy.reset()
+    assert policy.actions_of(torch.tensor([rotate]))[0, 6] == 1.0
+
+
+class _Payload:
+    """Any non-tensor object: unpickling it would run arbitrary code paths."""
+
+
+@pytest.mark.parametrize("prefix", ["", "module."])
+def test_loads_authors_open_clip_checkpoints(tmp_path, prefix):
+    reference = open_clip.create_model("clip-rt-tiny")
+    state = {prefix + k: v for k, v in reference.state_dict().items()}
+    path = tmp_path / "epoch_10.pt"
+    torch.save({"epoch": 10, "name": "clip-rt", "state_dict": state}, path)
+    policy = ClipRTPolicy(
+        ClipRTConfig(clip_model="clip-rt-tiny", clip_pretrained=str(path), device="cpu", **_features())
+    )
+    for name, tensor in reference.state_dict().items():
+        torch.testing.assert_close(policy.backbone.clip.state_dict()[name], tensor)
+
+
+def test_refuses_checkpoints_that_need_arbitrary_unpickling(tmp_path):
+    reference = open_clip.create_model("clip-rt-tiny")
+    path = tmp_path / "evil.pt"
+    torch.save({"state_dict": reference.state_dict(), "extra": _Payload()}, path)
+    with pytest.raises(pickle.UnpicklingError):
+        ClipRTPolicy(ClipRTConfig(clip_model="clip-rt-tiny", clip_pretrained=str(path), device="cpu", **_features()))
+
+
+def test_config_errors_are_clear():
+    with pytest.raises(ValueError, match="unknown open_clip model"):
+        ClipRTConfig(clip_model="no-such-model", device="cpu")
+    with pytest.raises(ValueError, match="image input"):
+        ClipRTConfig(
+            clip_model="clip-rt-tiny", device="cpu", input_features={}, output_features=_features()["output_features"]
+        ).validate_features()
+    assert ClipRTConfig(clip_model="clip-rt-tiny", device="cpu").clip_pretrained is None
+    assert ClipRTConfig(device="cpu").clip_pretrained == "dfn5b"

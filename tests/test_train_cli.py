@@ -1,0 +1,99 @@
+"""End to end through LeRobot's own CLI: plugin discovery, training, checkpoint, inference."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from conftest import IMAGE_KEY
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.policies.factory import make_pre_post_processors
+
+from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
+
+BIN = Path(sys.executable).parent
+
+
+def lerobot_train(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """Run the installed `lerobot-train`, which must find this plugin by itself."""
+    result = subprocess.run(
+        [
+            str(BIN / "lerobot-train"),
+            "--policy.device=cpu",
+            "--policy.push_to_hub=false",
+            "--num_workers=0",
+            "--wandb.enable=false",
+            *args,
+        ],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return result
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tiny_dataset, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("train") / "run"
+    lerobot_train(
+        "--policy.type=clip_rt",
+        "--policy.clip_model=clip-rt-tiny",
+        "--policy.optimizer_lr=1e-3",
+        "--dataset.repo_id=local/clip_rt_tiny",
+        f"--dataset.root={tiny_dataset}",
+        "--steps=6",
+        "--batch_size=8",
+        "--save_freq=6",
+        "--log_freq=2",
+        f"--output_dir={out}",
+        cwd=out.parent,
+    )
+    return out / "checkpoints" / "last" / "pretrained_model"
+
+
+def test_checkpoint_reloads_and_select_action_returns_lookup_vectors(checkpoint, tiny_dataset):
+    policy = ClipRTPolicy.from_pretrained(checkpoint)
+    assert policy.config.clip_model == "clip-rt-tiny" and not policy.training
+    preprocessor, postprocessor = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
+    dataset = LeRobotDataset("local/clip_rt_tiny", root=tiny_dataset)
+
+    calls = []
+    encode_text = policy.backbone.clip.encode_text
+    policy.backbone.clip.encode_text = lambda tokens, **kw: calls.append(len(tokens)) or encode_text(tokens, **kw)
+
+    policy.reset()
+    episode = [i for i in range(len(dataset)) if int(dataset[i]["episode_index"]) == 0]
+    assert len(episode) == 10
+    for i in episode:
+        frame = dataset[i]
+        observation = {IMAGE_KEY: frame[IMAGE_KEY][None], "task": [frame["task"]]}
+        action = postprocessor(policy.select_action(preprocessor(observation)))
+        assert action.shape == (1, 8)
+        assert np.isclose(LOOKUP_TABLE, action[0].numpy(), atol=1e-6).all(axis=1).any()
+    # Ten steps of one episode: the 58 primitives once, the instruction once, nothing per step.
+    assert sorted(calls) == [1, 58]
+
+
+def test_fine_tuning_from_a_checkpoint_reads_supervision(checkpoint, tiny_dataset, tmp_path):
+    result = lerobot_train(
+        f"--policy.path={checkpoint}",
+        "--dataset.repo_id=local/clip_rt_tiny",
+        f"--dataset.root={tiny_dataset}",
+        "--steps=2",
+        "--batch_size=4",
+        "--log_freq=1",
+        f"--output_dir={tmp_path / 'ft'}",
+        cwd=tmp_path,
+    )
+    assert "retrieval_accuracy" in result.stdout + result.stderr
+    dataset = LeRobotDataset("local/clip_rt_tiny", root=tiny_dataset)
+    policy = ClipRTPolicy.from_pretrained(checkpoint, dataset_meta=dataset.meta)
+    texts, _ = policy.supervision_targets({"action": torch.zeros(1, 8), "index": torch.tensor([0])})
+    assert texts == [dataset[0]["supervision"]] == ["move left a bit"]
