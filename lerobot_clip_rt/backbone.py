@@ -79,7 +79,7 @@ class ClipBackbone(nn.Module):
                 self.clip.logit_bias.fill_(logit_bias_init)
         self.tokenizer = open_clip.get_tokenizer(model_name)
         self.instruction_prompt = instruction_prompt
-        self._text_cache: dict[tuple[str, ...], Tensor] = {}
+        self._text_cache: dict[tuple[bool, tuple[str, ...]], Tensor] = {}
         self.register_load_state_dict_post_hook(lambda module, _keys: module.invalidate_cache())
 
     @property
@@ -123,11 +123,13 @@ class ClipBackbone(nn.Module):
         return self.encode_text([self.prompt(i) for i in instructions])
 
     @torch.no_grad()
-    def cached_text(self, texts: tuple[str, ...]) -> Tensor:
-        """Raw embeddings of ``texts`` for inference, computed once per distinct tuple."""
-        if texts not in self._text_cache:
-            self._text_cache[texts] = self.encode_text(list(texts))
-        return self._text_cache[texts]
+    def cached_text(self, texts: tuple[str, ...], normalized: bool = False) -> Tensor:
+        """Embeddings of ``texts`` for inference (raw or L2-normalised), computed once per tuple."""
+        key = (normalized, texts)
+        if key not in self._text_cache:
+            embeddings = self.encode_text(list(texts))
+            self._text_cache[key] = F.normalize(embeddings, dim=-1) if normalized else embeddings
+        return self._text_cache[key]
 
     def cached_instructions(self, instructions: list[str]) -> Tensor:
         return self.cached_text(tuple(self.prompt(i) for i in instructions))

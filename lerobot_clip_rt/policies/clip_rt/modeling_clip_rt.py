@@ -157,7 +157,7 @@ class ClipRTPolicy(PreTrainedPolicy):
             self.backbone.encode_image(batch[self.config.camera_key]),
             self.backbone.cached_instructions(_tasks(batch)),
         )
-        primitives = F.normalize(self.backbone.cached_text(self.vocabulary.texts), dim=-1)
+        primitives = self.backbone.cached_text(self.vocabulary.texts, normalized=True)
         logits = self.backbone.logit_scale.clamp(max=np.log(100.0)).exp() * context @ primitives.T
         if self.backbone.logit_bias is not None:
             logits = logits + self.backbone.logit_bias
@@ -173,7 +173,7 @@ class ClipRTPolicy(PreTrainedPolicy):
 
     def actions_of(self, primitive_ids: Tensor) -> Tensor:
         """Lookup actions of chosen primitives, in the dataset's action space."""
-        actions = self.action_table[primitive_ids].clone()
+        actions = self.action_table[primitive_ids]
         if self._resolves_gripper:
             if self._gripper_state is None or len(self._gripper_state) != len(actions):
                 self._gripper_state = torch.ones(len(actions), device=actions.device)
