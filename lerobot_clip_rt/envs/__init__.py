@@ -1,0 +1,17 @@
+"""The tabletop simulation: registers every task with gymnasium as ``clip_rt_tabletop/<task>``."""
+
+import gymnasium as gym
+
+from lerobot_clip_rt.envs.configuration_tabletop import GYM_NAMESPACE, ClipRTTabletopEnv
+from lerobot_clip_rt.envs.tasks import TASKS
+
+for _task in TASKS:
+    if f"{GYM_NAMESPACE}/{_task}" not in gym.registry:
+        gym.register(
+            id=f"{GYM_NAMESPACE}/{_task}",
+            entry_point="lerobot_clip_rt.envs.tabletop:TabletopEnv",
+            kwargs={"task": _task},
+            max_episode_steps=TASKS[_task].max_steps,
+        )
+
+__all__ = ["ClipRTTabletopEnv"]

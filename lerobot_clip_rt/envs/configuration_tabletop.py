@@ -1,0 +1,62 @@
+"""LeRobot env config: ``--env.type=clip_rt_tabletop --env.task=<point|pick|place|push|move|knock_over>``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+
+from lerobot_clip_rt.envs.tabletop import STATE_DIM
+
+GYM_NAMESPACE = "clip_rt_tabletop"
+
+
+@EnvConfig.register_subclass("clip_rt_tabletop")
+@dataclass
+class ClipRTTabletopEnv(EnvConfig):
+    """The simulated tabletop of the paper's real-robot experiments (see ``lerobot_clip_rt.envs``)."""
+
+    task: str | None = "point"
+    fps: int = 5
+    observation_width: int = 128
+    observation_height: int = 128
+    visualization_width: int = 256
+    visualization_height: int = 256
+    # None uses the task's own step budget.
+    episode_length: int | None = None
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(
+        default_factory=lambda: {
+            "action": "action",
+            "agent_pos": "observation.state",
+            "pixels/image": "observation.images.image",
+        }
+    )
+
+    def __post_init__(self) -> None:
+        self.features = {
+            "action": PolicyFeature(type=FeatureType.ACTION, shape=(8,)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIM,)),
+            "pixels/image": PolicyFeature(
+                type=FeatureType.VISUAL, shape=(self.observation_height, self.observation_width, 3)
+            ),
+        }
+
+    @property
+    def package_name(self) -> str:
+        return "lerobot_clip_rt.envs"
+
+    @property
+    def gym_id(self) -> str:
+        return f"{GYM_NAMESPACE}/{self.task}"
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            "observation_width": self.observation_width,
+            "observation_height": self.observation_height,
+            "visualization_width": self.visualization_width,
+            "visualization_height": self.visualization_height,
+            "max_episode_steps": self.episode_length,
+        }

@@ -1,0 +1,128 @@
+"""``clip_rt_tabletop``: a gymnasium env of the paper's tabletop, for LeRobot's train and eval loops.
+
+Actions are 8D end-effector deltas exactly as in the lookup table (Appendix B):
+``[x, y, z, roll, pitch, yaw, gripper_rotation, gripper]`` in metres and radians, with the
+gripper command -1 keep, 0 close, 1 open (values are read as < -0.5 keep, < 0.5 close, else open).
+Observations: ``pixels/image`` (H, W, 3) uint8 from the fixed camera (left of and slightly
+behind the arm, Appendix D) and ``agent_pos``: tool position (3), tool rotation relative to the
+home pose as a rotation vector (3) and the gripper state (1 open, 0 closed).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from scipy.spatial.transform import Rotation
+
+from lerobot_clip_rt.envs.robot import HOME_ROTATION, TabletopRobot
+from lerobot_clip_rt.envs.tasks import TASKS, Episode
+
+ACTION_LOW = np.array([-0.2, -0.2, -0.2, -1.5708, -1.5708, -1.5708, -1.5708, -1.0], dtype=np.float32)
+ACTION_HIGH = np.array([0.2, 0.2, 0.2, 1.5708, 1.5708, 1.5708, 1.5708, 1.0], dtype=np.float32)
+STATE_DIM = 7
+
+
+class TabletopEnv(gym.Env):
+    """One of the Common tasks on the simulated UR5-like arm; see ``lerobot_clip_rt.envs.tasks``."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+
+    def __init__(
+        self,
+        task: str = "point",
+        observation_width: int = 128,
+        observation_height: int = 128,
+        render_mode: str = "rgb_array",
+        visualization_width: int = 256,
+        visualization_height: int = 256,
+        max_episode_steps: int | None = None,
+    ):
+        if task not in TASKS:
+            raise ValueError(f"unknown tabletop task '{task}'; choose one of {', '.join(TASKS)}")
+        self.task = TASKS[task]
+        self.render_mode = render_mode
+        self._max_episode_steps = max_episode_steps or self.task.max_steps
+        self._size = (observation_height, observation_width)
+        self._render_size = (visualization_height, visualization_width)
+        self.robot = TabletopRobot(
+            max(observation_width, visualization_width), max(observation_height, visualization_height)
+        )
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self.episode: Episode | None = None
+        self.steps = 0
+        self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
+        self.observation_space = spaces.Dict(
+            {
+                "pixels": spaces.Dict({"image": spaces.Box(0, 255, (*self._size, 3), dtype=np.uint8)}),
+                "agent_pos": spaces.Box(-np.inf, np.inf, (STATE_DIM,), dtype=np.float64),
+            }
+        )
+
+    @property
+    def task_description(self) -> str:
+        """The episode's instruction; LeRobot's eval loop passes it to the policy as ``task``."""
+        return self.episode.instruction if self.episode else ""
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        self.robot.reset()
+        self.episode = self.task.setup(self.robot, self.np_random)
+        self.robot.settle()
+        self.steps = 0
+        return self._observation(), self._info(clipped=False, reached_error=0.0)
+
+    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if action.shape != (8,) or not np.isfinite(action).all():
+            raise ValueError(f"expected a finite 8D end-effector action, got {action}")
+        result = self.robot.move(action[:3], action[3:6], float(action[6]))
+        if action[7] >= -0.5:
+            self.robot.set_gripper(bool(action[7] >= 0.5), [self.episode.target, *self._others()])
+        if self.robot.attached == self.episode.target:
+            rest = self.robot.body_pose(self.episode.target)[0][2]
+            self.episode.lifted |= rest > 0.08
+        self.steps += 1
+        info = self._info(clipped=result.clipped, reached_error=result.reached_error)
+        truncated = self.steps >= self._max_episode_steps
+        return self._observation(), float(info["is_success"]), bool(info["is_success"]), truncated, info
+
+    def render(self) -> np.ndarray:
+        return self._camera(self._render_size)
+
+    def close(self) -> None:
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
+
+    # ------------------------------------------------------------------------------ internals
+
+    def _others(self) -> list[str]:
+        return [b for b in self.episode.colors if b != self.episode.target]
+
+    def _camera(self, size: tuple[int, int]) -> np.ndarray:
+        if size not in self._renderers:
+            self._renderers[size] = mujoco.Renderer(self.robot.model, *size)
+        renderer = self._renderers[size]
+        renderer.update_scene(self.robot.data, camera="front")
+        return renderer.render().copy()
+
+    def state(self) -> np.ndarray:
+        position, rotation = self.robot.tcp_pose()
+        relative = Rotation.from_matrix(rotation @ HOME_ROTATION.T).as_rotvec()
+        return np.concatenate([position, relative, [float(self.robot.gripper_open)]])
+
+    def _observation(self) -> dict[str, Any]:
+        return {"pixels": {"image": self._camera(self._size)}, "agent_pos": self.state()}
+
+    def _info(self, clipped: bool, reached_error: float) -> dict[str, Any]:
+        return {
+            "is_success": bool(self.task.success(self.robot, self.episode)),
+            "task": self.episode.instruction,
+            "clipped": clipped,
+            "reached_error": reached_error,
+            "grasped": self.robot.attached or "",
+        }

@@ -1,0 +1,202 @@
+"""The paper's Common tasks in the tabletop sim: scene sampling, instructions and success checks.
+
+Six of the nine Common tasks (Appendix H): Point, Pick, Place, Push, Move and Knock Over. Each
+episode draws object kinds, colours and placements from the env's seed; the instruction is
+phrased like the paper's ("point at the yellow cup", "push the red dice to the blue dice").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lerobot_clip_rt.envs.robot import (
+    CUP_HALF_HEIGHT,
+    CUPS,
+    DICE,
+    DIE_HALF,
+    FINGER_OPEN,
+    PLATE_HALF_HEIGHT,
+    PLATE_RADIUS,
+    PLATES,
+    TabletopRobot,
+)
+
+COLORS = {
+    "red": (0.85, 0.12, 0.1, 1),
+    "green": (0.15, 0.7, 0.2, 1),
+    "blue": (0.12, 0.3, 0.9, 1),
+    "yellow": (0.95, 0.85, 0.1, 1),
+    "purple": (0.55, 0.2, 0.75, 1),
+    "orange": (0.98, 0.5, 0.05, 1),
+}
+KIND_OF = {**{f"cup{i}": "cup" for i in range(CUPS)}, **{f"dice{i}": "dice" for i in range(DICE)}}
+KIND_OF.update({f"plate{i}": "plate" for i in range(PLATES)})
+REST_HEIGHT = {"cup": CUP_HALF_HEIGHT, "dice": DIE_HALF, "plate": PLATE_HALF_HEIGHT}
+PLACEMENT_LOW, PLACEMENT_HIGH = np.array([0.35, -0.22]), np.array([0.62, 0.22])
+MIN_SEPARATION = 0.11
+
+
+@dataclass
+class Episode:
+    """What one reset drew, and what the success checks track along the way."""
+
+    instruction: str
+    target: str
+    reference: str | None = None
+    colors: dict[str, str] = field(default_factory=dict)
+    lifted: bool = False
+
+    def describe(self, body: str) -> str:
+        return f"{self.colors[body]} {KIND_OF[body]}"
+
+
+class Task:
+    """Base: draws a scene; subclasses phrase the instruction and judge success."""
+
+    name: str
+    max_steps: int
+    objects: tuple[str, ...]
+    """Kinds on the table: the target first, then the reference, then distractors."""
+
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator) -> Episode:
+        bodies = self._draw_bodies(rng)
+        colors = dict(zip(bodies, rng.choice(list(COLORS), size=len(bodies), replace=False), strict=True))
+        for body, color in colors.items():
+            robot.model.geom(body).rgba = COLORS[color]
+        for body, xy in zip(bodies, _placements(rng, len(bodies)), strict=True):
+            robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
+        episode = Episode(instruction="", target=bodies[0], reference=bodies[1] if len(bodies) > 1 else None)
+        episode.colors = colors
+        episode.instruction = self.instruction(episode)
+        return episode
+
+    def _draw_bodies(self, rng: np.random.Generator) -> list[str]:
+        pools = {kind: [b for b, k in KIND_OF.items() if k == kind] for kind in ("cup", "dice", "plate")}
+        for pool in pools.values():
+            rng.shuffle(pool)
+        return [pools[kind].pop() for kind in self._kinds(rng)]
+
+    def _kinds(self, rng: np.random.Generator) -> tuple[str, ...]:
+        return self.objects
+
+    def instruction(self, episode: Episode) -> str:
+        raise NotImplementedError
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        raise NotImplementedError
+
+
+def _placements(rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    points: list[np.ndarray] = []
+    while len(points) < count:
+        candidate = rng.uniform(PLACEMENT_LOW, PLACEMENT_HIGH)
+        if all(np.linalg.norm(candidate - p) >= MIN_SEPARATION for p in points):
+            points.append(candidate)
+    return points
+
+
+def _xy_distance(robot: TabletopRobot, a: str, b: str) -> float:
+    return float(np.linalg.norm(robot.body_pose(a)[0][:2] - robot.body_pose(b)[0][:2]))
+
+
+def _resting(robot: TabletopRobot, body: str) -> bool:
+    return robot.attached != body and robot.body_pose(body)[0][2] < REST_HEIGHT[KIND_OF[body]] + 0.03
+
+
+class PointTask(Task):
+    name, max_steps = "point", 20
+
+    def _kinds(self, rng: np.random.Generator) -> tuple[str, ...]:
+        target = str(rng.choice(["cup", "dice"]))
+        return (target, "cup", "dice")
+
+    def instruction(self, episode: Episode) -> str:
+        return f"point at the {episode.describe(episode.target)}"
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        tip = robot.tcp_pose()[0]
+        position = robot.body_pose(episode.target)[0]
+        top = position[2] + REST_HEIGHT[KIND_OF[episode.target]]
+        return bool(np.linalg.norm(tip[:2] - position[:2]) < 0.05 and top - 0.01 < tip[2] < top + 0.1)
+
+
+class PickTask(Task):
+    name, max_steps = "pick", 25
+
+    def _kinds(self, rng: np.random.Generator) -> tuple[str, ...]:
+        return (str(rng.choice(["cup", "dice"])), "dice", "cup")
+
+    def instruction(self, episode: Episode) -> str:
+        return f"pick the {episode.describe(episode.target)}"
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        height = robot.body_pose(episode.target)[0][2] - REST_HEIGHT[KIND_OF[episode.target]]
+        return robot.attached == episode.target and height > 0.05
+
+
+class PlaceTask(Task):
+    """Starts with the object already in the closed gripper, as in the paper."""
+
+    name, max_steps, objects = "place", 25, ("dice", "plate", "cup")
+
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator) -> Episode:
+        episode = super().setup(robot, rng)
+        position, rotation = robot.tcp_pose()
+        robot.set_body_pose(episode.target, position + rotation @ np.array([0, 0, -0.02]))
+        robot.data.qpos[robot.finger_qpos] = FINGER_OPEN / 2
+        robot.set_gripper(False, [episode.target])
+        return episode
+
+    def instruction(self, episode: Episode) -> str:
+        return f"place the {episode.describe(episode.target)} on the {episode.describe(episode.reference)}"
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        return _resting_on(robot, episode.target, episode.reference)
+
+
+def _resting_on(robot: TabletopRobot, body: str, plate: str) -> bool:
+    height = robot.body_pose(body)[0][2] - robot.body_pose(plate)[0][2]
+    on_top = height < REST_HEIGHT[KIND_OF[body]] + 2 * PLATE_HALF_HEIGHT + 0.02
+    return robot.attached != body and _xy_distance(robot, body, plate) < PLATE_RADIUS and on_top
+
+
+class PushTask(Task):
+    name, max_steps, objects = "push", 30, ("dice", "dice", "cup")
+
+    def instruction(self, episode: Episode) -> str:
+        return f"push the {episode.describe(episode.target)} to the {episode.describe(episode.reference)}"
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        return _resting(robot, episode.target) and _xy_distance(robot, episode.target, episode.reference) < 0.07
+
+
+class MoveTask(Task):
+    """Pick the object up, carry it and put it down near the reference."""
+
+    name, max_steps, objects = "move", 40, ("cup", "plate", "dice")
+
+    def instruction(self, episode: Episode) -> str:
+        return f"move the {episode.describe(episode.target)} near the {episode.describe(episode.reference)}"
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        near = _xy_distance(robot, episode.target, episode.reference) < PLATE_RADIUS + 0.05
+        return episode.lifted and _resting(robot, episode.target) and near
+
+
+class KnockOverTask(Task):
+    name, max_steps, objects = "knock_over", 25, ("cup", "dice", "dice")
+
+    def instruction(self, episode: Episode) -> str:
+        return f"knock over the {episode.describe(episode.target)}"
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        axis = robot.body_pose(episode.target)[1][:, 2]
+        return bool(np.degrees(np.arccos(np.clip(abs(axis[2]), 0, 1))) > 60)
+
+
+TASKS: dict[str, Task] = {
+    task.name: task for task in (PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask())
+}
+"""Task name (``--env.task``) -> task."""
