@@ -163,6 +163,8 @@ class MoveResult:
 
     clipped: bool
     """The workspace box shortened the commanded motion."""
+    executed_translation: np.ndarray
+    """The translation actually commanded after clipping (what a recording should store)."""
     reached_error: float
     """Distance (m) between the commanded and the reached tool position after settling."""
 
@@ -208,6 +210,8 @@ class TabletopRobot:
     # ------------------------------------------------------------------------------ control
 
     def reset(self) -> None:
+        if self.attached is not None:
+            self._set_collisions(self.attached, True)
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self.arm_qpos] = self.home_joints
         self.data.qpos[self.finger_qpos] = FINGER_OPEN
@@ -230,7 +234,7 @@ class TabletopRobot:
         delta_rotation = Rotation.from_euler("xyz", [roll, pitch, -yaw])
         position, rotation = self.tcp_pose()
         target = np.clip(position + delta_position, WORKSPACE_LOW, WORKSPACE_HIGH)
-        clipped = not np.allclose(target, position + delta_position, atol=1e-9)
+        clipped = not np.allclose(target, position + delta_position, atol=1e-4)
         target_rotation = (
             delta_rotation * Rotation.from_matrix(rotation) * Rotation.from_rotvec([0, 0, gripper_rotation])
         ).as_matrix()
@@ -248,22 +252,39 @@ class TabletopRobot:
                 self._physics_step()
         self.settle()
         reached, _ = self.tcp_pose()
-        return MoveResult(clipped=clipped, reached_error=float(np.linalg.norm(reached - target)))
+        return MoveResult(
+            clipped=clipped,
+            executed_translation=target - position,
+            reached_error=float(np.linalg.norm(reached - target)),
+        )
 
     def set_gripper(self, open_: bool, graspable: list[str]) -> None:
-        """Open or close the fingers; closing on an object between them grasps it."""
+        """Open or close the fingers; closing on an object between them grasps it.
+
+        A grasped object follows the gripper rigidly and stops colliding until it is released,
+        so the fingers hold it without squeezing the arm off its target.
+        """
         self.gripper_open = open_
         if open_:
+            if self.attached is not None:
+                self._set_collisions(self.attached, True)
             self.attached = None
-        self.data.ctrl[6:] = FINGER_OPEN if open_ else 0.0
-        if not open_ and self.attached is None:
+            self.data.ctrl[6:] = FINGER_OPEN
+        elif self.attached is None:
             mujoco.mj_forward(self.model, self.data)
             self.attached = self._object_between_fingers(graspable)
+            self.data.ctrl[6:] = 0.0
             if self.attached is not None:
+                self._set_collisions(self.attached, False)
+                self.data.ctrl[6:] = min(FINGER_OPEN, float(self.model.geom(self.attached).size[0]))
                 self._attach_offset = np.linalg.inv(self._pose_matrix(*self._gripper_pose())) @ self._pose_matrix(
                     *self.body_pose(self.attached)
                 )
         self.settle(60)
+
+    def _set_collisions(self, body: str, enabled: bool) -> None:
+        geom = self.model.geom(body).id
+        self.model.geom_contype[geom] = self.model.geom_conaffinity[geom] = int(enabled)
 
     def _object_between_fingers(self, names: list[str]) -> str | None:
         position, rotation = self.tcp_pose()

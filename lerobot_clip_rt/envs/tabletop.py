@@ -10,7 +10,7 @@ home pose as a rotation vector (3) and the gripper state (1 open, 0 closed).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import mujoco
@@ -29,7 +29,7 @@ STATE_DIM = 7
 class TabletopEnv(gym.Env):
     """One of the Common tasks on the simulated UR5-like arm; see ``lerobot_clip_rt.envs.tasks``."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 5}
 
     def __init__(
         self,
@@ -80,6 +80,8 @@ class TabletopEnv(gym.Env):
         if action.shape != (8,) or not np.isfinite(action).all():
             raise ValueError(f"expected a finite 8D end-effector action, got {action}")
         result = self.robot.move(action[:3], action[3:6], float(action[6]))
+        executed = action.copy()
+        executed[:3] = result.executed_translation
         if action[7] >= -0.5:
             self.robot.set_gripper(bool(action[7] >= 0.5), [self.episode.target, *self._others()])
         if self.robot.attached == self.episode.target:
@@ -87,11 +89,16 @@ class TabletopEnv(gym.Env):
             self.episode.lifted |= rest > 0.08
         self.steps += 1
         info = self._info(clipped=result.clipped, reached_error=result.reached_error)
+        info["executed_action"] = executed.astype(np.float32)
         truncated = self.steps >= self._max_episode_steps
         return self._observation(), float(info["is_success"]), bool(info["is_success"]), truncated, info
 
     def render(self) -> np.ndarray:
         return self._camera(self._render_size)
+
+    def camera_image(self) -> np.ndarray:
+        """The observation camera's current image (H, W, 3) uint8."""
+        return self._camera(self._size)
 
     def close(self) -> None:
         for renderer in self._renderers.values():
@@ -110,13 +117,17 @@ class TabletopEnv(gym.Env):
         renderer.update_scene(self.robot.data, camera="front")
         return renderer.render().copy()
 
+    def joints(self) -> np.ndarray:
+        return self.robot.data.qpos[self.robot.arm_qpos].copy()
+
     def state(self) -> np.ndarray:
+        """Tool position, tool rotation relative to home (rotation vector), gripper (1 open)."""
         position, rotation = self.robot.tcp_pose()
         relative = Rotation.from_matrix(rotation @ HOME_ROTATION.T).as_rotvec()
         return np.concatenate([position, relative, [float(self.robot.gripper_open)]])
 
     def _observation(self) -> dict[str, Any]:
-        return {"pixels": {"image": self._camera(self._size)}, "agent_pos": self.state()}
+        return {"pixels": {"image": self.camera_image()}, "agent_pos": self.state()}
 
     def _info(self, clipped: bool, reached_error: float) -> dict[str, Any]:
         return {

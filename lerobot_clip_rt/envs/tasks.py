@@ -163,7 +163,7 @@ def _resting_on(robot: TabletopRobot, body: str, plate: str) -> bool:
 
 
 class PushTask(Task):
-    name, max_steps, objects = "push", 30, ("dice", "dice", "cup")
+    name, max_steps, objects = "push", 40, ("dice", "dice", "cup")
 
     def instruction(self, episode: Episode) -> str:
         return f"push the {episode.describe(episode.target)} to the {episode.describe(episode.reference)}"

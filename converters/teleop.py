@@ -1,0 +1,106 @@
+"""Language-teleop episodes (this project's and the authors' released layout) -> LeRobotDataset v3.
+
+Per frame: the camera image, the state (tool pose before the step + gripper, 1 open), the 8D
+action, the person's (or STA's) ``supervision`` text, its ``motion_id`` (primitive index, -1
+for a free-form amount), whether it came from augmentation, and task = instruction. The
+authors' final "done" step of each episode moves nothing and is left out.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+from tqdm import tqdm
+
+from lerobot_clip_rt.supervision import SUPERVISION_FEATURES
+from lerobot_clip_rt.teleop.recording import DONE, Step, episode_directories, episode_meta, read_episode
+from lerobot_clip_rt.vocabulary import MotionVocabulary, gripper_commands_to_states
+
+from .writer import DatasetWriter, push_to_hub
+
+IMAGE_KEY = "observation.images.image"
+AUGMENTED_KEY = "augmented"
+
+
+@dataclass
+class TeleopConvertConfig:
+    # Collection roots (each holding raw/task_<i>/episode_<j>), e.g. teleop demos and STA output.
+    inputs: list[Path] = field(default_factory=list)
+    output: Path = Path("outputs/dataset")
+    repo_id: str = "local/clip_rt_tabletop"
+    fps: int = 5
+    # Resize camera frames to this square size; None keeps them as recorded.
+    image_size: int | None = None
+    # Source of steps that do not say (the authors' archives): teleop or augmented.
+    default_source: str = "teleop"
+    robot_type: str = "ur5_sim"
+    overwrite: bool = False
+    push_to_hub: bool = False
+    private: bool = False
+
+
+def features(image_shape: tuple[int, int, int]) -> dict[str, dict]:
+    return {
+        IMAGE_KEY: {"dtype": "image", "shape": image_shape, "names": ["height", "width", "channels"]},
+        "observation.state": {"dtype": "float32", "shape": (7,), "names": None},
+        "action": {"dtype": "float32", "shape": (8,), "names": None},
+        AUGMENTED_KEY: {"dtype": "int64", "shape": (1,), "names": None},
+        **SUPERVISION_FEATURES,
+    }
+
+
+def _image(step: Step, size: int | None) -> np.ndarray:
+    with Image.open(step.image_path) as image:
+        image = image.convert("RGB")
+        if size is not None and image.size != (size, size):
+            image = image.resize((size, size), Image.Resampling.BICUBIC)
+        return np.asarray(image)
+
+
+def _frames(steps: list[Step], size: int | None) -> Iterator[dict]:
+    actions = np.stack([s.action for s in steps])
+    gripper_before = np.concatenate([[1.0], gripper_commands_to_states(actions[:, 7])[:-1]])
+    motion_ids = MotionVocabulary.default().match_actions(actions)
+    for step, gripper, motion_id in zip(steps, gripper_before, motion_ids, strict=True):
+        if step.prev_eef_pose.shape != (6,):
+            raise ValueError(f"{step.name}.json: 'prev_eef_pose' must hold 6 numbers")
+        yield {
+            IMAGE_KEY: _image(step, size),
+            "observation.state": np.append(step.prev_eef_pose, gripper).astype(np.float32),
+            "action": step.action,
+            AUGMENTED_KEY: np.array([int(step.source == "augmented")], dtype=np.int64),
+            "supervision": step.supervision,
+            "motion_id": np.array([motion_id], dtype=np.int64),
+            "task": step.instruction,
+        }
+
+
+def convert(config: TeleopConvertConfig) -> dict[str, int]:
+    """Convert every complete episode under ``config.inputs``; returns counts."""
+    if config.default_source not in ("teleop", "augmented"):
+        raise ValueError("--default_source must be 'teleop' or 'augmented'")
+    episodes = [(root, d) for root in config.inputs for d in episode_directories(Path(root))]
+    if not episodes:
+        raise ValueError(f"no episodes (raw/task_<i>/episode_<j>) under {[str(p) for p in config.inputs]}")
+    skipped = sum(1 for _, d in episodes if not episode_meta(d).get("complete"))
+    episodes = [(root, d) for root, d in episodes if episode_meta(d).get("complete")]
+    if skipped:
+        logging.warning("skipping %d incomplete episodes (collection was interrupted)", skipped)
+    first = [s for s in read_episode(episodes[0][1]) if s.supervision.lower() != DONE][0]
+    shape = (config.image_size, config.image_size, 3) if config.image_size else _image(first, None).shape
+    with DatasetWriter(config.output, config.repo_id, config.fps, features(shape), config.robot_type,
+                       overwrite=config.overwrite) as writer:  # fmt: skip
+        for _, directory in tqdm(episodes, desc="convert teleop", unit="episode"):
+            steps = [s for s in read_episode(directory, config.default_source) if s.supervision.lower() != DONE]
+            if steps and _image(steps[0], config.image_size).shape != shape:
+                raise ValueError(f"{directory}: image shape differs from the first episode's {shape}; set --image_size")
+            writer.add_episode(_frames(steps, config.image_size), where=str(directory))
+        counts = {"episodes": writer.episodes, "frames": writer.frames, "skipped_incomplete": skipped}
+    if config.push_to_hub:
+        push_to_hub(config.output, config.repo_id, private=config.private)
+    return counts

@@ -1,0 +1,82 @@
+"""The one LeRobotDataset writer every converter uses.
+
+Frames go to a staging folder next to the output; only a finalised dataset is moved to the
+output path, so a failed or interrupted conversion never leaves a half-written dataset there.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+
+class DatasetWriter:
+    """Context manager: ``with DatasetWriter(...) as w: w.add_episode(frames)``; finalised on exit."""
+
+    def __init__(
+        self,
+        output: Path,
+        repo_id: str,
+        fps: int,
+        features: dict[str, dict],
+        robot_type: str | None = None,
+        overwrite: bool = False,
+    ):
+        self.output = Path(output)
+        if self.output.exists() and not overwrite:
+            raise FileExistsError(f"{self.output} already exists (pass --overwrite=true to replace it)")
+        self.staging = self.output.parent / f".{self.output.name}.partial"
+        shutil.rmtree(self.staging, ignore_errors=True)
+        self.output.parent.mkdir(parents=True, exist_ok=True)
+        self.repo_id = repo_id
+        self.dataset = LeRobotDataset.create(
+            repo_id, fps=fps, features=features, root=self.staging, robot_type=robot_type, use_videos=False,
+            image_writer_threads=4,
+        )  # fmt: skip
+        self.episodes = 0
+        self.frames = 0
+
+    def add_episode(self, frames: Iterable[dict[str, Any]], where: str) -> int:
+        """Add one episode's frames; ``where`` names the source in error messages. Returns its length."""
+        count = 0
+        try:
+            for frame in frames:
+                self.dataset.add_frame(frame)
+                count += 1
+        except Exception as err:
+            self.dataset.clear_episode_buffer()
+            raise ValueError(f"{where}: {err}") from err
+        if count == 0:
+            self.dataset.clear_episode_buffer()
+            raise ValueError(f"{where}: the episode has no frames")
+        self.dataset.save_episode()
+        self.episodes += 1
+        self.frames += count
+        return count
+
+    def __enter__(self) -> DatasetWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, traceback) -> None:  # noqa: ANN001
+        if exc_type is not None:
+            self.dataset.finalize()
+            shutil.rmtree(self.staging, ignore_errors=True)
+            return
+        if self.episodes == 0:
+            shutil.rmtree(self.staging, ignore_errors=True)
+            raise ValueError("nothing to write: no episode was converted")
+        self.dataset.finalize()
+        if self.output.exists():
+            shutil.rmtree(self.output)
+        shutil.move(self.staging, self.output)
+        logging.info("wrote %d episodes, %d frames to %s", self.episodes, self.frames, self.output)
+
+
+def push_to_hub(root: Path, repo_id: str, private: bool = False) -> None:
+    """Upload a finished dataset (images included) to the Hugging Face Hub."""
+    LeRobotDataset(repo_id, root=root).push_to_hub(private=private, push_videos=True)

@@ -1,0 +1,301 @@
+"""Stochastic trajectory augmentation (STA), Algorithm 1 of the paper's Appendix E.
+
+A demo is cut into segments at *waypoints*: a gripper change, or a reversal of the cumulative
+progress along any axis. Each segment's summed translation is re-walked with steps drawn from
+S = {1, 5, 10} cm (*diversification*); once the remainder is small, the robot is pushed off
+course by a deviation and brought back by its reversal (*recovery*: only the reversal is
+recorded, the deviation is not); the segment's summed rotations are appended at its end.
+
+One deliberate difference from Algorithm 1, which samples all three axes in one step: here
+each step moves along one axis. A CLIP-RT training frame needs one language supervision, and
+only a single-axis step is a primitive with one ("move arm to the left by 5cm"). The
+per-segment sums are preserved exactly, as in the paper.
+
+The augmented actions are executed in the sim, so every recorded state has its real image;
+trajectories the sim cannot execute (workspace clipping, collisions) are reported and dropped.
+"""
+
+from __future__ import annotations
+
+import logging
+import random
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import draccus
+import numpy as np
+from tqdm import tqdm
+
+from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.teleop.recording import (
+    EPISODE_META,
+    EpisodeWriter,
+    episode_directories,
+    episode_meta,
+    read_episode,
+)
+
+from lerobot_clip_rt.vocabulary import (
+    GRIPPER_KEEP,
+    NO_MOTION,
+    PRIMITIVE_TEXTS,
+    ROTATION_STEPS_RAD,
+    MotionVocabulary,
+    sample_paraphrase,
+)
+
+STEP_SIZES_M = (0.01, 0.05, 0.1)
+"""S of Algorithm 1."""
+EPSILON_M = 1e-6
+RECOVERY_THRESHOLD_M = 0.06
+"""Recovery happens once per segment, when the remaining translation is shorter than this."""
+ARM_STILL = 1e-6
+MAX_REACH_ERROR_M = 0.01
+"""A step that ends farther than this from its commanded pose was blocked by a collision."""
+
+
+@dataclass(frozen=True)
+class AugmentedStep:
+    action: np.ndarray
+    kind: str
+    """``diversify``, ``deviation`` (executed, never recorded), ``recovery``, ``rotation``, ``gripper``."""
+    segment: int
+
+    @property
+    def recorded(self) -> bool:
+        return self.kind != "deviation"
+
+
+def is_gripper_event(action: np.ndarray) -> bool:
+    return bool(np.abs(action[:7]).max() <= ARM_STILL and action[7] != GRIPPER_KEEP)
+
+
+def segment_bounds(actions: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) of each segment: gripper events alone, arm motion cut at progress reversals."""
+    bounds: list[tuple[int, int]] = []
+    start, direction = 0, np.zeros(3)
+    for t, action in enumerate(actions):
+        if is_gripper_event(action):
+            if t > start:
+                bounds.append((start, t))
+            bounds.append((t, t + 1))
+            start, direction = t + 1, np.zeros(3)
+            continue
+        sign = np.sign(np.where(np.abs(action[:3]) > ARM_STILL, action[:3], 0))
+        if np.any(sign * direction < 0) and t > start:
+            bounds.append((start, t))
+            start, direction = t, np.zeros(3)
+        direction = np.where(sign != 0, sign, direction)
+    if start < len(actions):
+        bounds.append((start, len(actions)))
+    return bounds
+
+
+def _single_axis(dim: int, value: float) -> np.ndarray:
+    action = np.zeros(8, dtype=np.float32)
+    action[dim] = value
+    action[7] = GRIPPER_KEEP
+    return action
+
+
+def _rotation_steps(total: float) -> list[float]:
+    """Split an angle into the table's rotation steps (largest first); an odd remainder last."""
+    steps, remaining = [], abs(total)
+    for size in sorted(ROTATION_STEPS_RAD, reverse=True):
+        while remaining >= size - 1e-3:
+            steps.append(size)
+            remaining -= size
+    if remaining > 1e-3:
+        steps.append(remaining)
+    return [float(np.copysign(s, total)) for s in steps]
+
+
+def augment(actions: np.ndarray, rng: random.Random) -> list[AugmentedStep]:
+    """One augmented trajectory for a demo's (T, 8) actions."""
+    actions = np.asarray(actions, dtype=np.float64)
+    out: list[AugmentedStep] = []
+    for segment, (start, end) in enumerate(segment_bounds(actions)):
+        if end - start == 1 and is_gripper_event(actions[start]):
+            out.append(AugmentedStep(actions[start].astype(np.float32), "gripper", segment))
+            continue
+        total = actions[start:end, :7].sum(axis=0)
+        remaining = total[:3].copy()
+        recovered = False
+        while np.linalg.norm(remaining) > EPSILON_M:
+            choices = [(i, s) for i in range(3) for s in STEP_SIZES_M if s <= abs(remaining[i]) + 1e-9]
+            if not choices:  # a remainder below 1 cm: walk it exactly, axis by axis
+                for i in np.flatnonzero(np.abs(remaining) > EPSILON_M):
+                    out.append(AugmentedStep(_single_axis(int(i), remaining[i]), "diversify", segment))
+                break
+            axis = rng.choice(sorted({i for i, _ in choices}))
+            size = rng.choice([s for i, s in choices if i == axis])
+            value = float(np.copysign(size, remaining[axis]))
+            out.append(AugmentedStep(_single_axis(axis, value), "diversify", segment))
+            remaining[axis] -= value
+            if not recovered and EPSILON_M < np.linalg.norm(remaining) < RECOVERY_THRESHOLD_M:
+                deviation = _deviation(remaining, rng)
+                out.append(AugmentedStep(deviation, "deviation", segment))
+                recovery = -deviation
+                recovery[7] = GRIPPER_KEEP
+                out.append(AugmentedStep(recovery, "recovery", segment))
+                recovered = True
+        for dim in range(3, 7):
+            for angle in _rotation_steps(total[dim]) if abs(total[dim]) > 1e-6 else []:
+                out.append(AugmentedStep(_single_axis(dim, angle), "rotation", segment))
+    return out
+
+
+def _deviation(remaining: np.ndarray, rng: random.Random) -> np.ndarray:
+    """A one-axis step that takes the gripper farther from the waypoint (z only ever upwards)."""
+    while True:
+        axis = rng.choice((0, 1, 2))
+        size = rng.choice(STEP_SIZES_M)
+        value = size if axis == 2 else rng.choice((-size, size))
+        candidate = _single_axis(axis, value)
+        if np.linalg.norm(remaining - candidate[:3]) > np.linalg.norm(remaining):
+            return candidate
+
+
+def segment_sums(steps: list[AugmentedStep], executed_only: bool = True) -> dict[int, np.ndarray]:
+    """Net 7D arm motion per segment (deviations included when executed_only)."""
+    sums: dict[int, np.ndarray] = {}
+    for step in steps:
+        if executed_only or step.recorded:
+            sums.setdefault(step.segment, np.zeros(7))
+            sums[step.segment] += step.action[:7]
+    return sums
+
+
+def supervision_for(action: np.ndarray, rng: random.Random) -> str:
+    """A natural-language supervision for a single-axis action: a paraphrase of its primitive,
+    or a plain description of a free-form amount (e.g. a sub-centimetre remainder)."""
+    primitive = int(MotionVocabulary.default().match_actions(action[None], atol=2e-4)[0])
+    if primitive != NO_MOTION:
+        return sample_paraphrase(primitive, rng)
+    dim = int(np.argmax(np.abs(action[:7])))
+    value = float(action[dim])
+    if dim < 3:
+        direction = [("back", "forward"), ("to the right", "to the left"), ("down", "up")][dim][value > 0]
+        return f"move arm {direction} by {abs(value) * 100:.1f}cm"
+    degrees = f"{np.degrees(abs(value)):.0f} degrees"
+    if dim == 4:
+        return f"tilt arm {'down' if value > 0 else 'up'} {degrees}"
+    verb, noun = PRIMITIVE_TEXTS[dim * 8].split()[:2]  # roll arm / yaw arm / rotate gripper
+    return f"{verb} {noun} {degrees} {'clockwise' if value > 0 else 'counterclockwise'}"
+
+
+# ------------------------------------------------------------------------------------ in the sim
+
+
+@dataclass
+class ExecutionReport:
+    recorded: int
+    success: bool
+    failure: str | None
+    """Why the sim could not execute the trajectory (None when it could)."""
+
+
+def execute_in_sim(
+    env: TabletopEnv, seed: int, steps: list[AugmentedStep], writer: EpisodeWriter, rng: random.Random
+) -> ExecutionReport:
+    """Replay an augmented trajectory from the demo's initial scene, recording each kept step."""
+    env.reset(seed=seed)
+    recorded = 0
+    for step in steps:
+        image, prev_pose, prev_joint = env.camera_image(), env.state()[:6], env.joints()
+        _, _, _, _, info = env.step(step.action)
+        if info["clipped"]:
+            return ExecutionReport(recorded, False, f"a {step.kind} step left the workspace")
+        if info["reached_error"] > MAX_REACH_ERROR_M:
+            return ExecutionReport(recorded, False, f"a {step.kind} step was blocked by a collision")
+        if step.recorded:
+            writer.write_step(
+                image=image,
+                instruction=env.task_description,
+                supervision=supervision_for(step.action, rng),
+                action=info["executed_action"],
+                prev_eef_pose=prev_pose,
+                eef_pose=env.state()[:6],
+                prev_joint=prev_joint,
+                joint=env.joints(),
+                source="augmented",
+            )
+            recorded += 1
+    success = bool(env.task.success(env.robot, env.episode))
+    return ExecutionReport(
+        recorded, success, None if success else "the augmented trajectory does not complete the task"
+    )
+
+
+@dataclass
+class AugmentConfig:
+    """``clip-rt-augment``: STA over every complete demo collected with ``clip-rt-teleop``."""
+
+    input: Path = Path("outputs/teleop")
+    output: Path = Path("outputs/sta")
+    # Augmented trajectories per demo (the paper: 3).
+    per_demo: int = 3
+    seed: int = 0
+    observation_size: int = 128
+
+
+def augment_demos(config: AugmentConfig) -> dict[str, int]:
+    """Augment every demo; resumable (finished augmentations are kept). Returns counts."""
+    counts = {"demos": 0, "kept": 0, "dropped": 0, "frames": 0}
+    reasons: dict[str, int] = {}
+    envs: dict[str, TabletopEnv] = {}
+    demos = [d for d in episode_directories(config.input) if episode_meta(d).get("complete")]
+    for directory in tqdm(demos, desc="STA", unit="demo"):
+        meta = episode_meta(directory)
+        if "seed" not in meta or "task" not in meta:
+            raise ValueError(f"{directory}: no sim seed/task in {EPISODE_META}; STA replays demos in the sim")
+        steps = read_episode(directory)
+        actions = np.stack([s.action for s in steps])
+        task = meta["task"]
+        if task not in envs:
+            size = config.observation_size
+            envs[task] = TabletopEnv(task, observation_width=size, observation_height=size, max_episode_steps=10_000)
+        counts["demos"] += 1
+        for k in range(config.per_demo):
+            target = (
+                config.output
+                / "raw"
+                / directory.parent.name
+                / f"episode_{_demo_index(directory) * config.per_demo + k}"
+            )
+            if target.exists() and episode_meta(target).get("complete"):
+                counts["kept"] += 1
+                continue
+            shutil.rmtree(target, ignore_errors=True)
+            rng = random.Random(f"{config.seed}/{directory.parent.name}/{directory.name}/{k}")
+            trajectory = augment(actions, rng)
+            writer = EpisodeWriter(target, {**meta, "source": "augmented", "augments": str(directory), "sta_index": k})
+            report = execute_in_sim(envs[task], meta["seed"], trajectory, writer, rng)
+            if report.failure is not None:
+                shutil.rmtree(target)
+                counts["dropped"] += 1
+                reasons[report.failure] = reasons.get(report.failure, 0) + 1
+                continue
+            writer.finish(steps=report.recorded)
+            counts["kept"] += 1
+            counts["frames"] += report.recorded
+    for env in envs.values():
+        env.close()
+    for reason, n in sorted(reasons.items()):
+        logging.warning("STA dropped %d trajectories: %s", n, reason)
+    return counts
+
+
+def _demo_index(directory: Path) -> int:
+    return int(directory.name.split("_")[1])
+
+
+@draccus.wrap()
+def main(config: AugmentConfig) -> None:
+    logging.basicConfig(level=logging.INFO)
+    counts = augment_demos(config)
+    print(
+        f"STA: {counts['demos']} demos -> {counts['kept']} augmented trajectories kept "
+        f"({counts['frames']} new frames), {counts['dropped']} dropped"
+    )

@@ -1,0 +1,156 @@
+"""``clip-rt-teleop``: collect language-teleoperation demos in the tabletop sim.
+
+A person (``--operator=human``) sees the camera image (a window when a display exists,
+otherwise an image file refreshed every step), types supervision such as "move left a lot",
+and the robot executes it; ``done`` ends the episode. ``--operator=scripted`` runs the
+simulated non-expert instead, unattended, keeping only episodes that succeed.
+
+    clip-rt-teleop --tasks='[point,pick]' --episodes=10 --operator=scripted --output=outputs/teleop
+
+Rerunning continues where it stopped: complete episodes are kept and counted.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import random
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import draccus
+import numpy as np
+from PIL import Image
+from tqdm import tqdm
+
+from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.envs.tasks import TASKS
+from lerobot_clip_rt.teleop.operator import ScriptedOperator
+from lerobot_clip_rt.teleop.recording import EpisodeWriter, episode_meta
+from lerobot_clip_rt.teleop.session import EpisodeOutcome, Translator, run_episode
+from lerobot_clip_rt.teleop.translate import LLMConfig, LLMTranslator, OfflineTranslator
+
+
+@dataclass
+class TeleopConfig:
+    tasks: list[str] = field(default_factory=lambda: ["point"])
+    # Episodes to have per task (the paper collects 10).
+    episodes: int = 10
+    output: Path = Path("outputs/teleop")
+    operator: str = "human"  # human | scripted
+    translator: str = "offline"  # offline | llm
+    llm: LLMConfig = field(default_factory=LLMConfig)
+    seed: int = 0
+    observation_size: int = 128
+    # Scripted collection gives up on a task after this many failed episodes in a row.
+    max_failures: int = 20
+
+    def __post_init__(self) -> None:
+        unknown = [t for t in self.tasks if t not in TASKS]
+        if unknown:
+            raise ValueError(f"unknown tasks {unknown}; choose from {', '.join(TASKS)}")
+        if self.operator not in ("human", "scripted"):
+            raise ValueError("--operator must be 'human' or 'scripted'")
+        if self.translator not in ("offline", "llm"):
+            raise ValueError("--translator must be 'offline' or 'llm'")
+
+
+def make_translator(config: TeleopConfig) -> Translator:
+    return LLMTranslator(config.llm) if config.translator == "llm" else OfflineTranslator()
+
+
+class HumanConsole:
+    """Shows the camera to a person and reads what they say."""
+
+    def __init__(self, view_path: Path):
+        self.view_path = view_path
+        self._figure = None
+        if os.environ.get("DISPLAY"):
+            import matplotlib.pyplot as plt
+
+            plt.ion()
+            self._figure, self._axis = plt.subplots()
+
+    def say(self, image: np.ndarray) -> str:
+        if self._figure is not None:
+            import matplotlib.pyplot as plt
+
+            self._axis.clear()
+            self._axis.imshow(image)
+            self._axis.set_axis_off()
+            plt.pause(0.001)
+        else:
+            Image.fromarray(image).resize((384, 384)).save(self.view_path)
+            print(f"(camera view: {self.view_path})")
+        return input("supervision> ")
+
+    @staticmethod
+    def tell(message: str) -> None:
+        print(message)
+
+
+def collect(config: TeleopConfig) -> dict[str, dict[str, int]]:
+    """Collect until every task has ``config.episodes`` complete episodes; returns counts per task."""
+    translator = make_translator(config)
+    report: dict[str, dict[str, int]] = {}
+    for task_index, task in enumerate(config.tasks):
+        env = TabletopEnv(task, observation_width=config.observation_size, observation_height=config.observation_size)
+        task_dir = config.output / "raw" / f"task_{task_index}"
+        done = _complete_episodes(task_dir)
+        stats = {"kept": done, "failed": 0}
+        seed = config.seed * 100_000 + task_index * 10_000 + done
+        progress = tqdm(total=config.episodes, initial=done, desc=f"teleop {task}", unit="episode")
+        failures_in_a_row = 0
+        while stats["kept"] < config.episodes:
+            directory = _free_episode_dir(task_dir)
+            env.reset(seed=seed)
+            writer = EpisodeWriter(directory, {"task": task, "seed": seed, "instruction": env.task_description})
+            outcome = _run(config, env, translator, writer, seed)
+            seed += 1
+            if config.operator == "scripted" and not outcome.success:
+                shutil.rmtree(directory)
+                stats["failed"] += 1
+                failures_in_a_row += 1
+                if failures_in_a_row >= config.max_failures:
+                    raise RuntimeError(f"the scripted operator failed {failures_in_a_row} '{task}' episodes in a row")
+                continue
+            failures_in_a_row = 0
+            writer.finish(success=outcome.success, steps=outcome.steps, refused=outcome.refused)
+            stats["kept"] += 1
+            progress.update(1)
+        progress.close()
+        env.close()
+        report[task] = stats
+    return report
+
+
+def _run(
+    config: TeleopConfig, env: TabletopEnv, translator: Translator, writer: EpisodeWriter, seed: int
+) -> EpisodeOutcome:
+    if config.operator == "scripted":
+        operator = ScriptedOperator(random.Random(seed))
+        operator.reset(env)
+        return run_episode(env, lambda _: operator.next_supervision(env), translator, writer, operator.feedback,
+                           env._max_episode_steps)  # fmt: skip
+    console = HumanConsole(config.output / "current_view.png")
+    print(f"\ninstruction: {env.task_description}   (type 'done' to end the episode)")
+    return run_episode(env, console.say, translator, writer, console.tell, max_utterances=10_000)
+
+
+def _complete_episodes(task_dir: Path) -> int:
+    return sum(1 for d in task_dir.glob("episode_*") if d.is_dir() and episode_meta(d).get("complete"))
+
+
+def _free_episode_dir(task_dir: Path) -> Path:
+    taken = {int(d.name.split("_")[1]) for d in task_dir.glob("episode_*")}
+    index = next(i for i in range(len(taken) + 1) if i not in taken)
+    return task_dir / f"episode_{index}"
+
+
+@draccus.wrap()
+def main(config: TeleopConfig) -> None:
+    logging.basicConfig(level=logging.INFO)
+    report = collect(config)
+    for task, stats in report.items():
+        print(f"{task}: {stats['kept']} episodes kept, {stats['failed']} failed attempts discarded")

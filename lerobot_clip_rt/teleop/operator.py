@@ -1,0 +1,168 @@
+"""A scripted non-expert operator for the tabletop sim: it watches the scene and talks.
+
+It reads the sim state, plans the task as a few sub-goals (a point to reach, a gripper
+command) and each step says one natural-language supervision towards the current sub-goal,
+drawn from the vocabulary's phrasings (exact, vague, synonyms). Now and then it misjudges the
+distance by one granularity and corrects itself on a later step, like a person would. It says
+``done`` when the task succeeds.
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from lerobot_clip_rt.envs.robot import DIE_HALF
+from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.envs.tasks import KIND_OF, REST_HEIGHT
+from lerobot_clip_rt.teleop.recording import DONE
+from lerobot_clip_rt.vocabulary import CLOSE_PRIMITIVE, OPEN_PRIMITIVE, POSITION_STEPS_M, sample_paraphrase
+
+TOLERANCE_M = 0.006
+SAFE_HEIGHT = 0.15
+
+
+@dataclass
+class Reach:
+    """Bring the tool centre point to ``target()`` (computed when the sub-goal starts)."""
+
+    target: Callable[[], np.ndarray]
+
+
+@dataclass
+class Gripper:
+    open: bool
+
+
+def _position(env: TabletopEnv, body: str) -> np.ndarray:
+    return env.robot.body_pose(body)[0]
+
+
+def _top(env: TabletopEnv, body: str) -> float:
+    return float(_position(env, body)[2] + REST_HEIGHT[KIND_OF[body]])
+
+
+def _above(env: TabletopEnv, body: str, height: float) -> Reach:
+    return Reach(lambda: np.array([*_position(env, body)[:2], height]))
+
+
+def _pick(env: TabletopEnv, body: str) -> Iterator[Reach | Gripper]:
+    yield Gripper(open=True)
+    yield _above(env, body, SAFE_HEIGHT)
+    yield Reach(lambda: np.array([*_position(env, body)[:2], _position(env, body)[2] + 0.005]))
+    yield Gripper(open=False)
+    yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+
+
+def _put_down_on(env: TabletopEnv, plate: str, held: str) -> Iterator[Reach | Gripper]:
+    yield _above(env, plate, SAFE_HEIGHT)
+
+    def just_above_plate() -> np.ndarray:
+        tip_to_bottom = env.robot.tcp_pose()[0][2] - _position(env, held)[2] + REST_HEIGHT[KIND_OF[held]]
+        return np.array([*_position(env, plate)[:2], _top(env, plate) + tip_to_bottom + 0.008])
+
+    yield Reach(just_above_plate)
+    yield Gripper(open=True)
+    yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+
+
+def _push_legs(env: TabletopEnv, body: str, reference: str) -> Iterator[Reach | Gripper]:
+    """Close the fingers into a paddle, then push along x and then along y from behind."""
+    yield Gripper(open=False)
+    for axis in (0, 1):
+        gap = _position(env, reference)[axis] - _position(env, body)[axis]
+        if abs(gap) < 0.03:
+            continue
+        sign = np.sign(gap)
+
+        def behind(axis: int = axis, sign: float = sign) -> np.ndarray:
+            point = _position(env, body).copy()
+            point[axis] -= sign * (DIE_HALF + 0.035)
+            return np.array([*point[:2], SAFE_HEIGHT])
+
+        yield Reach(behind)
+        yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], 0.015]))
+
+        def through(axis: int = axis, sign: float = sign) -> np.ndarray:
+            point = env.robot.tcp_pose()[0].copy()
+            point[axis] = _position(env, reference)[axis] - sign * (2 * DIE_HALF + 0.03)
+            return point
+
+        yield Reach(through)
+        yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+
+
+def plan(env: TabletopEnv) -> Iterator[Reach | Gripper]:
+    """Sub-goals for the current episode's task."""
+    episode, task = env.episode, env.task.name
+    target, reference = episode.target, episode.reference
+    if task == "point":
+        yield Reach(lambda: np.array([*_position(env, target)[:2], _top(env, target) + 0.04]))
+    elif task == "pick":
+        yield from _pick(env, target)
+    elif task == "place":
+        yield from _put_down_on(env, reference, target)
+    elif task == "move":
+        yield from _pick(env, target)
+        yield from _put_down_on(env, reference, target)
+    elif task == "push":
+        yield from _push_legs(env, target, reference)
+    elif task == "knock_over":
+        yield Gripper(open=False)
+        yield Reach(lambda: _position(env, target) + np.array([-0.075, 0, SAFE_HEIGHT]))
+        yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], _top(env, target) - 0.025]))
+        yield Reach(lambda: env.robot.tcp_pose()[0] + np.array([0.15, 0, 0]))
+    else:
+        raise ValueError(f"no script for task '{task}'")
+
+
+class ScriptedOperator:
+    """Issues supervision text for ``env`` until its task succeeds, then ``done``."""
+
+    def __init__(self, rng: random.Random, misjudge_probability: float = 0.15):
+        self.rng = rng
+        self.misjudge_probability = misjudge_probability
+        self._plan: Iterator[Reach | Gripper] | None = None
+        self._goal: Reach | Gripper | None = None
+        self._target: np.ndarray | None = None
+
+    def reset(self, env: TabletopEnv) -> None:
+        self._plan = plan(env)
+        self._goal = None
+
+    def feedback(self, message: str) -> None:
+        """What the system told the operator (clipping, refused text); the script needs none."""
+
+    def next_supervision(self, env: TabletopEnv) -> str:
+        if env.task.success(env.robot, env.episode):
+            return DONE
+        while True:
+            if self._goal is None:
+                self._goal = next(self._plan, None)
+                if self._goal is None:
+                    return DONE
+                self._target = self._goal.target() if isinstance(self._goal, Reach) else None
+            if isinstance(self._goal, Gripper):
+                goal, self._goal = self._goal, None
+                if goal.open != env.robot.gripper_open:
+                    return sample_paraphrase(OPEN_PRIMITIVE if goal.open else CLOSE_PRIMITIVE, self.rng)
+                continue
+            error = self._target - env.robot.tcp_pose()[0]
+            if np.abs(error).max() < TOLERANCE_M:
+                self._goal = None
+                continue
+            return self._say_move(error)
+
+    def _say_move(self, error: np.ndarray) -> str:
+        axis = int(np.argmax(np.abs(error)))
+        distance = abs(error[axis])
+        granularity = max([i for i, step in enumerate(POSITION_STEPS_M) if step <= distance + 0.004] or [0])
+        if self.rng.random() < self.misjudge_probability:
+            # Misjudged by one granularity, but never overshooting downwards onto the table.
+            wrong = granularity + self.rng.choice([-1, 1])
+            granularity = min(3, max(0, min(wrong, granularity) if axis == 2 and error[axis] < 0 else wrong))
+        offset = 4 + granularity if error[axis] > 0 else 3 - granularity
+        return sample_paraphrase(axis * 8 + offset, self.rng)

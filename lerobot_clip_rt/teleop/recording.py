@@ -1,0 +1,168 @@
+"""Language-teleop episodes on disk, in the authors' released layout.
+
+``<root>/raw/task_<i>/episode_<j>/`` holds one PNG and one JSON per step with the same base
+name, a local timestamp such as ``2024_9_11_13_38_56`` (fields not zero-padded, so name order
+is not time order). Step JSON keys: ``prev_eef_pose``, ``eef_pose`` (x, y, z in m + rotation
+vector in rad, before / after the move), ``prev_joint``, ``joint`` (6 joint angles),
+``instruction``, ``supervision``, ``action`` (8 floats, after safety clipping), ``image_path``.
+
+This project adds, without changing those keys: a microsecond field to the timestamp (steps
+come faster than one per second in simulation), ``source`` (``teleop`` or ``augmented``),
+and ``episode.json`` per episode (task, seed, completeness) so an episode can be replayed in
+the sim. Each step is written the moment it happens (PNG first, then the JSON atomically), so
+a crash loses at most the step in flight.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+EPISODE_META = "episode.json"
+DONE = "done"
+_TIMESTAMP = re.compile(r"^\d+(_\d+){5,6}$")
+
+
+def timestamp_name(moment: datetime) -> str:
+    return (
+        f"{moment.year}_{moment.month}_{moment.day}_{moment.hour}_{moment.minute}_{moment.second}_{moment.microsecond}"
+    )
+
+
+def parse_timestamp_name(stem: str) -> datetime:
+    """Inverse of ``timestamp_name``; also reads the authors' 6-field names (whole seconds)."""
+    if not _TIMESTAMP.match(stem):
+        raise ValueError(f"'{stem}' is not a step timestamp like 2024_9_11_13_38_56")
+    fields = [int(x) for x in stem.split("_")]
+    return datetime(*fields[:6], fields[6] if len(fields) == 7 else 0)
+
+
+def _write_json_atomically(path: Path, payload: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(payload, indent=1))
+    os.replace(tmp, path)
+
+
+@dataclass
+class Step:
+    """One recorded transition: the image seen before ``action`` was executed."""
+
+    name: str
+    image_path: Path
+    instruction: str
+    supervision: str
+    action: np.ndarray
+    prev_eef_pose: np.ndarray
+    eef_pose: np.ndarray
+    source: str
+
+    def image(self) -> np.ndarray:
+        with Image.open(self.image_path) as image:
+            return np.asarray(image.convert("RGB"))
+
+
+class EpisodeWriter:
+    """Writes one episode as it happens."""
+
+    def __init__(self, directory: Path, meta: dict):
+        if directory.exists() and any(directory.iterdir()):
+            raise FileExistsError(f"{directory} already holds an episode")
+        directory.mkdir(parents=True, exist_ok=True)
+        self.directory = directory
+        self.meta = {**meta, "complete": False}
+        _write_json_atomically(directory / EPISODE_META, self.meta)
+        self._last = datetime.min
+
+    def write_step(
+        self,
+        image: np.ndarray,
+        instruction: str,
+        supervision: str,
+        action: np.ndarray,
+        prev_eef_pose: np.ndarray,
+        eef_pose: np.ndarray,
+        prev_joint: np.ndarray,
+        joint: np.ndarray,
+        source: str = "teleop",
+    ) -> str:
+        moment = max(datetime.now(), self._last + timedelta(microseconds=1))
+        self._last = moment
+        name = timestamp_name(moment)
+        Image.fromarray(image).save(self.directory / f"{name}.png")
+        _write_json_atomically(
+            self.directory / f"{name}.json",
+            {
+                "prev_eef_pose": [float(x) for x in prev_eef_pose],
+                "eef_pose": [float(x) for x in eef_pose],
+                "prev_joint": [float(x) for x in prev_joint],
+                "joint": [float(x) for x in joint],
+                "instruction": instruction,
+                "supervision": supervision,
+                "action": [float(x) for x in action],
+                "image_path": f"{name}.png",
+                "source": source,
+            },
+        )
+        return name
+
+    def finish(self, **extra: object) -> None:
+        self.meta.update(extra, complete=True)
+        _write_json_atomically(self.directory / EPISODE_META, self.meta)
+
+
+def episode_meta(directory: Path) -> dict:
+    """``episode.json`` of an episode; the authors' released episodes have none (complete)."""
+    path = directory / EPISODE_META
+    return json.loads(path.read_text()) if path.exists() else {"complete": True}
+
+
+def read_episode(directory: Path, source: str = "teleop") -> list[Step]:
+    """Steps of one episode in time order (``source`` applies where a step does not say).
+
+    Raises ValueError naming the file for any step that is unreadable or misses a key.
+    """
+    steps = []
+    for path in directory.glob("*.json"):
+        if path.name == EPISODE_META:
+            continue
+        try:
+            moment = parse_timestamp_name(path.stem)
+            record = json.loads(path.read_text())
+            action = np.asarray(record["action"], dtype=np.float32)
+            if action.shape != (8,) or not np.isfinite(action).all():
+                raise ValueError(f"'action' must be 8 finite numbers, got {record['action']}")
+            step = Step(
+                name=path.stem,
+                image_path=directory / record.get("image_path", f"{path.stem}.png"),
+                instruction=str(record["instruction"]),
+                supervision=str(record["supervision"]),
+                action=action,
+                prev_eef_pose=np.asarray(record["prev_eef_pose"], dtype=np.float32),
+                eef_pose=np.asarray(record["eef_pose"], dtype=np.float32),
+                source=str(record.get("source", source)),
+            )
+        except (ValueError, KeyError, TypeError) as err:
+            raise ValueError(f"{path}: {err}") from err
+        if not step.image_path.exists():
+            raise ValueError(f"{path}: image {step.image_path.name} is missing")
+        steps.append((moment, step))
+    steps.sort(key=lambda pair: pair[0])
+    return [step for _, step in steps]
+
+
+def episode_directories(root: Path) -> list[Path]:
+    """``raw/task_<i>/episode_<j>`` (or ``task_<i>/episode_<j>``) under ``root``, in numeric order."""
+    base = root / "raw" if (root / "raw").is_dir() else root
+
+    def number(path: Path) -> int:
+        return int(path.name.rsplit("_", 1)[-1])
+
+    tasks = sorted((p for p in base.glob("task_*") if p.is_dir()), key=number)
+    return [e for t in tasks for e in sorted((p for p in t.glob("episode_*") if p.is_dir()), key=number)]

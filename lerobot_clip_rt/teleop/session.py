@@ -1,0 +1,75 @@
+"""One language-teleoperation episode: say, translate, validate, execute, record."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.teleop.recording import DONE, EpisodeWriter
+from lerobot_clip_rt.teleop.translate import Translation, TranslationError
+
+
+class Translator(Protocol):
+    def translate(self, text: str) -> Translation: ...
+
+
+@dataclass
+class EpisodeOutcome:
+    success: bool
+    steps: int
+    refused: int
+    clipped: int
+
+
+def run_episode(
+    env: TabletopEnv,
+    say: Callable[[np.ndarray], str],
+    translator: Translator,
+    writer: EpisodeWriter,
+    tell: Callable[[str], None],
+    max_utterances: int,
+) -> EpisodeOutcome:
+    """Run one episode from the env's current state until ``done`` or the utterance budget.
+
+    ``say(image)`` returns the operator's next supervision; ``tell`` reports back to them.
+    Refused translations execute nothing and are not recorded.
+    """
+    image = env.camera_image()
+    steps = refused = clipped = 0
+    success = False
+    for _ in range(max_utterances):
+        text = say(image).strip()
+        if text.lower() == DONE:
+            break
+        try:
+            translation = translator.translate(text)
+        except TranslationError as err:
+            refused += 1
+            tell(f"not executed: {err}")
+            continue
+        prev_pose, prev_joint = env.state()[:6], env.joints()
+        observation, _, terminated, truncated, info = env.step(translation.action)
+        action = info["executed_action"]
+        if info["clipped"]:
+            clipped += 1
+            tell("the workspace limit shortened that motion")
+        writer.write_step(
+            image=image,
+            instruction=env.task_description,
+            supervision=text,
+            action=action,
+            prev_eef_pose=prev_pose,
+            eef_pose=env.state()[:6],
+            prev_joint=prev_joint,
+            joint=env.joints(),
+        )
+        steps += 1
+        image = observation["pixels"]["image"]
+        success = bool(info["is_success"])
+        if truncated and not terminated:
+            tell("the step budget of this task is used up")
+    return EpisodeOutcome(success=success, steps=steps, refused=refused, clipped=clipped)

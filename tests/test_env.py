@@ -1,0 +1,128 @@
+"""The tabletop sim: IK accuracy, gymnasium compliance and every task's success check."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from scipy.spatial.transform import Rotation
+
+from lerobot_clip_rt.envs.robot import HOME_ROTATION, WORKSPACE_HIGH
+from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.envs.tasks import TASKS
+from lerobot_clip_rt.teleop.operator import ScriptedOperator
+from lerobot_clip_rt.teleop.translate import OfflineTranslator
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS
+
+
+@pytest.fixture
+def env():
+    environment = TabletopEnv("point")
+    environment.reset(seed=0)
+    yield environment
+    environment.close()
+
+
+def _primitive(text: str) -> np.ndarray:
+    return LOOKUP_TABLE[PRIMITIVE_TEXTS.index(text)].copy()
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["move arm forward by 10cm", "move arm to the left by 20cm", "lower arm by 5cm", "raise arm up by 1cm",
+     "move arm back by 5cm", "move arm to the right by 10cm"],
+)  # fmt: skip
+def test_ik_reaches_commanded_translation(env, text):
+    action = _primitive(text)
+    before = env.robot.tcp_pose()[0]
+    _, _, _, _, info = env.step(action)
+    after, rotation = env.robot.tcp_pose()
+    np.testing.assert_allclose(after - before, action[:3], atol=2e-3)
+    assert np.linalg.norm(Rotation.from_matrix(rotation @ HOME_ROTATION.T).as_rotvec()) < 0.01
+    assert not info["clipped"] and info["reached_error"] < 2e-3
+
+
+@pytest.mark.parametrize(
+    ("text", "world_rotvec"),
+    [
+        ("roll arm 15 degrees clockwise", [0.2618, 0, 0]),
+        ("tilt arm up 15 degrees", [0, -0.2618, 0]),
+        ("yaw arm 45 degrees clockwise", [0, 0, -0.7854]),  # clockwise seen from above
+        ("rotate gripper 45 degrees clockwise", [0, 0, -0.7854]),  # the same motion at home
+    ],
+)
+def test_ik_reaches_commanded_rotation(env, text, world_rotvec):
+    before = env.robot.tcp_pose()[0]
+    env.step(_primitive(text))
+    after, rotation = env.robot.tcp_pose()
+    np.testing.assert_allclose(Rotation.from_matrix(rotation @ HOME_ROTATION.T).as_rotvec(), world_rotvec, atol=0.01)
+    np.testing.assert_allclose(after, before, atol=2e-3)
+
+
+def test_workspace_box_clips_and_reports(env):
+    for _ in range(3):
+        _, _, _, _, info = env.step(_primitive("raise arm up by 20cm"))
+    assert info["clipped"]
+    assert env.robot.tcp_pose()[0][2] == pytest.approx(WORKSPACE_HIGH[2], abs=2e-3)
+    assert info["executed_action"][2] < 0.2
+
+
+def test_bad_actions_are_rejected(env):
+    with pytest.raises(ValueError, match="8D"):
+        env.step(np.zeros(7))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.full(8, np.nan))
+
+
+def test_passes_gymnasium_env_checker():
+    check_env(TabletopEnv("pick"), skip_render_check=False)
+
+
+def test_observation_and_lerobot_hooks(env):
+    observation, info = env.reset(seed=3)
+    assert observation["pixels"]["image"].shape == (128, 128, 3)
+    assert observation["pixels"]["image"].dtype == np.uint8
+    assert observation["agent_pos"].shape == (7,)
+    assert env.task_description.startswith("point at the ")
+    assert info["is_success"] is False and env._max_episode_steps == TASKS["point"].max_steps
+    assert env.render().shape == (256, 256, 3)
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_task_success_on_a_scripted_success_and_a_failure(task):
+    env = TabletopEnv(task)
+    env.reset(seed=11)
+    assert not env.task.success(env.robot, env.episode), "a fresh scene must not count as solved"
+    # Failure: wander away from the objects for the whole budget.
+    for _ in range(4):
+        env.step(_primitive("move arm back by 5cm"))
+        env.step(_primitive("raise arm up by 5cm"))
+    assert not env.task.success(env.robot, env.episode)
+    # Success: the scripted operator solves the same scene.
+    env.reset(seed=11)
+    operator, translator = ScriptedOperator(random.Random(0)), OfflineTranslator()
+    operator.reset(env)
+    success = False
+    for _ in range(env._max_episode_steps):
+        text = operator.next_supervision(env)
+        if text == "done":
+            break
+        _, _, success, _, _ = env.step(translator.translate(text).action)
+    assert success, f"{task}: {env.task_description} not solved"
+    env.close()
+
+
+def test_scenes_are_randomised_by_seed():
+    env = TabletopEnv("push")
+    instructions = set()
+    for seed in range(6):
+        env.reset(seed=seed)
+        instructions.add(env.task_description)
+    assert len(instructions) >= 4
+    env.reset(seed=2)
+    first = env.task_description, env.robot.body_pose(env.episode.target)[0]
+    env.reset(seed=2)
+    assert env.task_description == first[0]
+    np.testing.assert_allclose(env.robot.body_pose(env.episode.target)[0], first[1])
