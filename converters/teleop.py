@@ -91,7 +91,7 @@ def convert(config: TeleopConvertConfig) -> dict[str, int]:
     episodes = [(root, d) for root, d in episodes if episode_meta(d).get("complete")]
     if skipped:
         logging.warning("skipping %d incomplete episodes (collection was interrupted)", skipped)
-    first = [s for s in read_episode(episodes[0][1]) if s.supervision.lower() != DONE][0]
+    first = next(s for s in read_episode(episodes[0][1]) if s.supervision.lower() != DONE)
     shape = (config.image_size, config.image_size, 3) if config.image_size else _image(first, None).shape
     with DatasetWriter(config.output, config.repo_id, config.fps, features(shape), config.robot_type,
                        overwrite=config.overwrite) as writer:  # fmt: skip

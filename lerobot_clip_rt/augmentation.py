@@ -35,7 +35,6 @@ from lerobot_clip_rt.teleop.recording import (
     episode_meta,
     read_episode,
 )
-
 from lerobot_clip_rt.vocabulary import (
     GRIPPER_KEEP,
     NO_MOTION,

@@ -61,3 +61,15 @@ def write_tiny_dataset(root: Path, episodes: int = 2, frames: int = 10, seed: in
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_tiny_dataset(tmp_path_factory.mktemp("data") / "tiny")
+
+
+@pytest.fixture(scope="session")
+def collected(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Scripted language-teleop demos (2 point, 1 pick) and their STA augmentations."""
+    from lerobot_clip_rt.augmentation import AugmentConfig, augment_demos
+    from lerobot_clip_rt.teleop.cli import TeleopConfig, collect
+
+    root = tmp_path_factory.mktemp("collected")
+    collect(TeleopConfig(tasks=["point", "pick"], episodes=2, operator="scripted", output=root / "teleop"))
+    augment_demos(AugmentConfig(input=root / "teleop", output=root / "sta", per_demo=2))
+    return root

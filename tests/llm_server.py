@@ -44,7 +44,7 @@ class ChatServer:
                                     "message": {"role": "assistant", "content": server.reply},
                                 }
                             ],
-                        }  # fmt: skip
+                        }
                     ).encode()
                 )
                 try:

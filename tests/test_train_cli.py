@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -97,3 +98,18 @@ def test_fine_tuning_from_a_checkpoint_reads_supervision(checkpoint, tiny_datase
     policy = ClipRTPolicy.from_pretrained(checkpoint, dataset_meta=dataset.meta)
     texts, _ = policy.supervision_targets({"action": torch.zeros(1, 8), "index": torch.tensor([0])})
     assert texts == [dataset[0]["supervision"]] == ["move left a bit"]
+
+
+def test_lerobot_eval_runs_the_policy_in_the_tabletop_sim(checkpoint, tmp_path):
+    out = tmp_path / "eval"
+    result = subprocess.run(
+        [str(BIN / "lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=clip_rt_tabletop",
+         "--env.task=point", "--eval.n_episodes=2", "--eval.batch_size=1", "--policy.device=cpu",
+         f"--output_dir={out}"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    info = json.loads((out / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 2
+    assert 0.0 <= info["overall"]["pc_success"] <= 100.0
+    assert len(list(out.glob("videos/*/*.mp4"))) == 2

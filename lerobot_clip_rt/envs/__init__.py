@@ -1,5 +1,11 @@
 """The tabletop simulation: registers every task with gymnasium as ``clip_rt_tabletop/<task>``."""
 
+import os
+
+# Headless machines render offscreen through EGL; MuJoCo reads this when it is first imported.
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
 import gymnasium as gym
 
 from lerobot_clip_rt.envs.configuration_tabletop import GYM_NAMESPACE, ClipRTTabletopEnv

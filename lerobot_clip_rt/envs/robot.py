@@ -282,6 +282,13 @@ class TabletopRobot:
                 )
         self.settle(60)
 
+    def set_in_scene(self, body: str, in_scene: bool) -> None:
+        """Objects of the pool that an episode does not use float, collision-free, out of view."""
+        self.model.body_gravcomp[self.model.body(body).id] = 0.0 if in_scene else 1.0
+        self._set_collisions(body, in_scene)
+        if not in_scene:
+            self.set_body_pose(body, self.model.body(body).pos)
+
     def _set_collisions(self, body: str, enabled: bool) -> None:
         geom = self.model.geom(body).id
         self.model.geom_contype[geom] = self.model.geom_conaffinity[geom] = int(enabled)

@@ -62,6 +62,8 @@ class Task:
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator) -> Episode:
         bodies = self._draw_bodies(rng)
+        for body in KIND_OF:
+            robot.set_in_scene(body, body in bodies)
         colors = dict(zip(bodies, rng.choice(list(COLORS), size=len(bodies), replace=False), strict=True))
         for body, color in colors.items():
             robot.model.geom(body).rgba = COLORS[color]

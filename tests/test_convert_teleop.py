@@ -1,0 +1,111 @@
+"""clip-rt-convert teleop: our episodes and the authors' released layout -> LeRobotDataset v3."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from PIL import Image
+
+from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
+from lerobot_clip_rt.teleop.recording import episode_directories, read_episode
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
+
+
+def test_converts_collected_and_augmented_episodes(collected, tmp_path):
+    output = tmp_path / "dataset"
+    result = subprocess.run(
+        [str(Path(sys.executable).parent / "clip-rt-convert"), "teleop",
+         f"--inputs=[{collected / 'teleop'},{collected / 'sta'}]", f"--output={output}", "--repo_id=local/tabletop"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    dataset = LeRobotDataset("local/tabletop", root=output)
+    demos = episode_directories(collected / "teleop")
+    augmented = episode_directories(collected / "sta")
+    assert dataset.meta.total_episodes == len(demos) + len(augmented)
+    expected = sum(len(read_episode(d)) for d in demos + augmented)
+    assert dataset.meta.total_frames == expected
+    first_demo = read_episode(demos[0])
+    frame = dataset[0]
+    assert frame["supervision"] == first_demo[0].supervision
+    assert frame["task"] == first_demo[0].instruction
+    assert frame["augmented"].item() == 0 and frame["observation.images.image"].shape == (3, 128, 128)
+    np.testing.assert_allclose(frame["action"].numpy(), first_demo[0].action)
+    assert int(dataset[len(dataset) - 1]["augmented"]) == 1
+    assert set(dataset.meta.tasks.index) >= {first_demo[0].instruction}
+    motion_ids = np.array([int(dataset[i]["motion_id"]) for i in range(len(dataset))])
+    assert (motion_ids >= 0).mean() > 0.9, "scripted and STA steps are primitives"
+
+
+def _released_episode(directory: Path, names: list[str], actions: list[list[float]], supervisions: list[str]) -> None:
+    directory.mkdir(parents=True)
+    for i, (name, action, supervision) in enumerate(zip(names, actions, supervisions, strict=True)):
+        Image.fromarray(np.full((24, 24, 3), 10 * i, dtype=np.uint8)).save(directory / f"{name}.png")
+        pose = [0.1 * i, 0, 0.3, 0, 0, 0]
+        (directory / f"{name}.json").write_text(json.dumps({
+            "prev_eef_pose": pose, "eef_pose": pose, "prev_joint": [0] * 6, "joint": [0] * 6,
+            "instruction": "Pick the banana", "supervision": supervision, "action": action,
+            "image_path": f"{name}.png",
+        }))  # fmt: skip
+
+
+def test_converts_the_authors_released_layout_in_time_order(tmp_path):
+    # Names sort "..._38_10" < "..._38_9": time order differs from name order.
+    names = ["2024_9_11_13_38_9", "2024_9_11_13_38_10", "2024_9_11_13_39_2", "2024_9_11_13_40_0"]
+    actions = [
+        [0.0, 0.05, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],  # recorded with the gripper state, not "keep"
+        [0.0, 0.0, -0.1, 0.0, 0.0, 0.0, 0.0, 1.0],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],  # close
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],  # the final "done" step moves nothing
+    ]
+    _released_episode(tmp_path / "raw" / "task_0" / "episode_0", names, actions,
+                      ["move left a bit", "go down", "grab it", "done"])  # fmt: skip
+    counts = convert(TeleopConvertConfig(inputs=[tmp_path], output=tmp_path / "out", repo_id="local/released"))
+    assert counts == {"episodes": 1, "frames": 3, "skipped_incomplete": 0}
+    dataset = LeRobotDataset("local/released", root=tmp_path / "out")
+    assert [dataset[i]["supervision"] for i in range(3)] == ["move left a bit", "go down", "grab it"]
+    assert [int(dataset[i]["motion_id"]) for i in range(3)] == [13, 17, 56]
+    assert [float(dataset[i]["observation.state"][-1]) for i in range(3)] == [1.0, 1.0, 1.0]
+    assert int(dataset[0]["augmented"]) == 0
+    np.testing.assert_allclose(dataset[1]["action"].numpy(), actions[1])
+    assert LOOKUP_TABLE[17][2] == pytest.approx(-0.1)
+
+
+def test_bad_input_names_the_file_and_leaves_no_dataset(tmp_path):
+    names = ["2024_1_1_0_0_1", "2024_1_1_0_0_2"]
+    episode = tmp_path / "raw" / "task_0" / "episode_0"
+    _released_episode(episode, names, [[0, 0.05, 0, 0, 0, 0, 0, -1]] * 2, ["left", "left"])
+    record = json.loads((episode / f"{names[1]}.json").read_text())
+    del record["supervision"]
+    (episode / f"{names[1]}.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=rf"{names[1]}\.json.*supervision"):
+        convert(TeleopConvertConfig(inputs=[tmp_path], output=tmp_path / "out"))
+    assert not (tmp_path / "out").exists()
+    assert not list(tmp_path.glob(".out.partial*"))
+
+
+def test_push_to_hub_uploads_the_finished_dataset(tmp_path, monkeypatch):
+    """No network here: record what reaches the Hugging Face client instead."""
+    import huggingface_hub
+
+    calls = []
+    monkeypatch.setattr(huggingface_hub.HfApi, "create_repo", lambda self, **kw: calls.append(("create_repo", kw)))
+    monkeypatch.setattr(huggingface_hub.HfApi, "upload_folder", lambda self, **kw: calls.append(("upload", kw)))
+    monkeypatch.setattr(huggingface_hub.HfApi, "create_tag", lambda self, *a, **kw: calls.append(("tag", kw)))
+    monkeypatch.setattr(huggingface_hub.HfApi, "delete_tag", lambda self, *a, **kw: None)
+    monkeypatch.setattr(huggingface_hub.DatasetCard, "push_to_hub", lambda self, **kw: calls.append(("card", kw)))
+    names = ["2024_1_1_0_0_1", "2024_1_1_0_0_2"]
+    _released_episode(tmp_path / "raw" / "task_0" / "episode_0", names, [[0, 0.05, 0, 0, 0, 0, 0, -1]] * 2,
+                      ["left", "left"])  # fmt: skip
+    convert(TeleopConvertConfig(inputs=[tmp_path], output=tmp_path / "out", repo_id="me/tabletop", push_to_hub=True))
+    kinds = [kind for kind, _ in calls]
+    assert kinds[:2] == ["create_repo", "upload"] and "card" in kinds
+    upload = dict(calls)["upload"]
+    assert upload["repo_id"] == "me/tabletop" and Path(upload["folder_path"]) == tmp_path / "out"
+    assert dict(calls)["create_repo"]["repo_type"] == "dataset"

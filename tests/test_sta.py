@@ -1,0 +1,89 @@
+"""Stochastic trajectory augmentation: invariants of Algorithm 1 and execution in the sim."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+
+from lerobot_clip_rt.augmentation import (
+    augment,
+    is_gripper_event,
+    segment_bounds,
+    segment_sums,
+    supervision_for,
+)
+from lerobot_clip_rt.teleop.recording import episode_directories, episode_meta, read_episode
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary
+
+
+def _a(text: str) -> np.ndarray:
+    return LOOKUP_TABLE[PRIMITIVE_TEXTS.index(text)]
+
+
+DEMO = np.stack(
+    [
+        _a("move arm forward by 10cm"),
+        _a("move arm forward by 5cm"),
+        _a("move arm to the left by 20cm"),
+        _a("lower arm by 10cm"),
+        _a("rotate gripper 45 degrees clockwise"),
+        _a("move arm back by 1cm"),  # reversal of x progress: a waypoint
+        _a("lower arm by 5cm"),
+        _a("close the gripper"),  # gripper change: a waypoint
+        _a("raise arm up by 20cm"),
+        _a("yaw arm 15 degrees counterclockwise"),
+    ]
+)
+
+
+def test_waypoints_at_gripper_changes_and_progress_reversals():
+    assert segment_bounds(DEMO) == [(0, 5), (5, 7), (7, 8), (8, 10)]
+    assert is_gripper_event(DEMO[7]) and not is_gripper_event(DEMO[0])
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_augmentation_preserves_segment_sums_and_hides_deviations(seed):
+    steps = augment(DEMO, random.Random(seed))
+    executed = segment_sums(steps)
+    for segment, (start, end) in enumerate(segment_bounds(DEMO)):
+        np.testing.assert_allclose(executed[segment], DEMO[start:end, :7].sum(axis=0), atol=1e-6)
+    deviations = [s for s in steps if s.kind == "deviation"]
+    recoveries = [s for s in steps if s.kind == "recovery"]
+    assert len(deviations) == len(recoveries) >= 1
+    assert all(not s.recorded for s in deviations) and all(s.recorded for s in steps if s.kind != "deviation")
+    for deviation, recovery in zip(deviations, recoveries, strict=True):
+        np.testing.assert_allclose(recovery.action[:7], -deviation.action[:7])
+    # Every recorded step is one primitive (single axis, table magnitude), so it has a supervision.
+    recorded = np.stack([s.action for s in steps if s.recorded])
+    assert (MotionVocabulary.default().match_actions(recorded) >= 0).all()
+    assert [s.kind for s in steps if s.segment == 2] == ["gripper"]
+
+
+def test_augmentation_is_seeded_and_diverse():
+    first = [s.action.tolist() for s in augment(DEMO, random.Random(1))]
+    assert first == [s.action.tolist() for s in augment(DEMO, random.Random(1))]
+    assert any(first != [s.action.tolist() for s in augment(DEMO, random.Random(k))] for k in range(2, 6))
+
+
+def test_free_form_remainders_keep_sums_and_get_text():
+    demo = np.array([[0.034, 0, 0, 0, 0, 0, 0, -1], [0, 0, 0, 0, 0, 1.0472, 0, -1]], dtype=np.float32)
+    steps = augment(demo, random.Random(0))
+    np.testing.assert_allclose(segment_sums(steps)[0], demo[:, :7].sum(axis=0), atol=1e-6)
+    texts = [supervision_for(s.action, random.Random(0)) for s in steps if s.recorded]
+    assert any("0.4cm" in t for t in texts), texts
+
+
+def test_augmented_episodes_were_executed_and_recorded(collected):
+    demos = episode_directories(collected / "teleop")
+    augmented = episode_directories(collected / "sta")
+    assert len(demos) == 4 and augmented, "STA should keep some trajectories"
+    for directory in augmented:
+        meta = episode_meta(directory)
+        assert meta["complete"] and meta["source"] == "augmented" and meta["augments"]
+        steps = read_episode(directory)
+        assert len(steps) == meta["steps"] and all(s.source == "augmented" for s in steps)
+        for step in steps:  # every recorded frame has its own rendered image and a parseable supervision
+            assert step.image().shape == (128, 128, 3)
+            assert step.supervision
