@@ -290,8 +290,8 @@ def _demo_index(directory: Path) -> int:
     return int(directory.name.split("_")[1])
 
 
-@draccus.wrap()
-def main(config: AugmentConfig) -> None:
+def main() -> None:
+    config = draccus.parse(AugmentConfig)
     logging.basicConfig(level=logging.INFO)
     counts = augment_demos(config)
     print(

@@ -94,6 +94,24 @@ class ClipBackbone(nn.Module):
     def logit_bias(self) -> Tensor | None:
         return self.clip.logit_bias
 
+    def rare_token_texts(self, count: int) -> tuple[str, ...]:
+        """``count`` strings that are each one rarely used BPE token (the CLIP-RT-Action ablation).
+
+        BPE merges are learned in frequency order, so the end of the vocabulary holds the
+        rarest tokens; those that round-trip through the tokenizer as one token are taken.
+        """
+        if not isinstance(self.tokenizer, open_clip.tokenizer.SimpleTokenizer):
+            raise NotImplementedError("action tokens need open_clip's BPE tokenizer (SimpleTokenizer)")
+        texts: list[str] = []
+        special = {self.tokenizer.sot_token_id, self.tokenizer.eot_token_id}
+        for token in range(len(self.tokenizer.encoder) - 1, 0, -1):
+            text = self.tokenizer.decode([token]).strip()
+            if token not in special and self.tokenizer.encode(text) == [token] and text not in texts:
+                texts.append(text)
+                if len(texts) == count:
+                    return tuple(texts)
+        raise ValueError(f"the tokenizer has fewer than {count} usable rare tokens")
+
     def invalidate_cache(self) -> None:
         self._text_cache.clear()
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -109,3 +110,21 @@ def test_push_to_hub_uploads_the_finished_dataset(tmp_path, monkeypatch):
     upload = dict(calls)["upload"]
     assert upload["repo_id"] == "me/tabletop" and Path(upload["folder_path"]) == tmp_path / "out"
     assert dict(calls)["create_repo"]["repo_type"] == "dataset"
+
+
+def test_human_teleop_session_records_what_the_person_says(tmp_path):
+    """`clip-rt-teleop --operator=human` on stdin: refused text executes nothing; done ends it."""
+    result = subprocess.run(
+        [str(Path(sys.executable).parent / "clip-rt-teleop"), "--tasks=[point]", "--episodes=1",
+         "--operator=human", f"--output={tmp_path}"],
+        input="move left a lot\nsing me a song\nlower arm a bit\ndone\n",
+        capture_output=True, text=True, timeout=300, env={**os.environ, "DISPLAY": ""},
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "not executed" in result.stdout and "instruction: point at the" in result.stdout
+    assert (tmp_path / "current_view.png").exists()
+    (episode,) = episode_directories(tmp_path)
+    steps = read_episode(episode)
+    assert [s.supervision for s in steps] == ["move left a lot", "lower arm a bit"]
+    np.testing.assert_allclose(steps[0].action, LOOKUP_TABLE[15], atol=1e-4)
+    assert steps[1].prev_eef_pose[1] == pytest.approx(0.2, abs=3e-3)

@@ -165,3 +165,20 @@ def test_config_errors_are_clear():
         ).validate_features()
     assert ClipRTConfig(clip_model="clip-rt-tiny", device="cpu").clip_pretrained is None
     assert ClipRTConfig(device="cpu").clip_pretrained == "dfn5b"
+
+
+def test_action_token_ablation_scores_rare_tokens_instead_of_language(trained):
+    dataset, _, preprocessor, _ = trained
+    config = ClipRTConfig(clip_model="clip-rt-tiny", device="cpu", action_representation="tokens")
+    policy = make_policy(config, ds_meta=dataset.meta)
+    assert len(set(policy.scored_texts)) == len(PRIMITIVE_TEXTS)
+    assert not set(policy.scored_texts) & set(PRIMITIVE_TEXTS)
+    batch = _batch(dataset, list(range(6)), preprocessor)
+    texts, motion_ids = policy.supervision_targets(batch)
+    assert texts == [policy.scored_texts[i] for i in motion_ids.tolist()], "language supervision is ignored"
+    for text in texts:
+        assert len(policy.backbone.tokenizer.encode(text)) == 1
+    policy.eval()
+    assert policy.select_action(batch).shape == (6, 8)
+    with pytest.raises(ValueError, match="action_representation"):
+        ClipRTConfig(clip_model="clip-rt-tiny", device="cpu", action_representation="emoji")

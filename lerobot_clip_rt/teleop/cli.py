@@ -148,8 +148,8 @@ def _free_episode_dir(task_dir: Path) -> Path:
     return task_dir / f"episode_{index}"
 
 
-@draccus.wrap()
-def main(config: TeleopConfig) -> None:
+def main() -> None:
+    config = draccus.parse(TeleopConfig)
     logging.basicConfig(level=logging.INFO)
     report = collect(config)
     for task, stats in report.items():

@@ -33,6 +33,9 @@ class ClipRTConfig(PreTrainedConfig):
     # JSON object {primitive text: action vector}; None uses the paper's 58 primitives.
     # Actions are language, so a new list can be swapped in at inference without retraining.
     primitives_path: str | None = None
+    # How primitives are written: "language" (CLIP-RT) or "tokens", one rare BPE token per
+    # primitive with the language supervision ignored (the paper's CLIP-RT-Action ablation).
+    action_representation: str = "language"
     # Camera the policy looks at; None takes the first image feature.
     image_key: str | None = None
     # RandomResizedCrop scale range used while training (the authors' augmentation).
@@ -60,6 +63,10 @@ class ClipRTConfig(PreTrainedConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         self.clip_pretrained = resolve_pretrained(self.clip_model, self.clip_pretrained)
+        if self.action_representation not in ("language", "tokens"):
+            raise ValueError(
+                f"action_representation must be 'language' or 'tokens', got '{self.action_representation}'"
+            )
         low, high = self.train_crop_scale
         if not 0 < low <= high <= 1:
             raise ValueError(f"train_crop_scale must satisfy 0 < low <= high <= 1, got {self.train_crop_scale}")

@@ -77,6 +77,12 @@ class ClipRTPolicy(PreTrainedPolicy):
         table = vocabulary.actions_for(action_dim)
         self.vocabulary = vocabulary
         self._has_paraphrases = vocabulary.texts == MotionVocabulary.default().texts
+        # The texts the context is scored against: the primitives' language, or action tokens.
+        self.scored_texts = (
+            self.backbone.rare_token_texts(len(vocabulary))
+            if self.config.action_representation == "tokens"
+            else vocabulary.texts
+        )
         # The gripper command of folded 8D primitives (-1 keep) is resolved against a running state.
         self._resolves_gripper = vocabulary.action_dim == 8 and action_dim == 7
         device = self.backbone.logit_scale.device
@@ -115,14 +121,18 @@ class ClipRTPolicy(PreTrainedPolicy):
         unknown = motion_ids == NO_MOTION
         if unknown.any():
             motion_ids[unknown] = self.vocabulary.match_actions(actions[torch.from_numpy(unknown)].cpu().numpy())
+        tokens = self.config.action_representation == "tokens"
         for i, text in enumerate(texts):
-            if text:
+            if text and not tokens:
                 continue
             if motion_ids[i] == NO_MOTION:
                 where = f"frame index {int(batch[INDEX][i])}" if INDEX in batch else f"batch row {i}"
                 raise ValueError(f"{where}: no supervision text and its action matches no primitive")
             pid = int(motion_ids[i])
-            texts[i] = sample_paraphrase(pid, random) if self._has_paraphrases else self.vocabulary.texts[pid]
+            if tokens:
+                texts[i] = self.scored_texts[pid]
+            else:
+                texts[i] = sample_paraphrase(pid, random) if self._has_paraphrases else self.vocabulary.texts[pid]
         return texts, torch.from_numpy(motion_ids).to(actions.device)
 
     def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
@@ -150,14 +160,14 @@ class ClipRTPolicy(PreTrainedPolicy):
     def score_primitives(self, batch: dict[str, Any]) -> Tensor:
         """(B, P) probability of every primitive given the image and the instruction.
 
-        ``sigmoid(scale * cos(c, z) + bias)``: the quantity the loss trains. Row order follows
-        ``self.vocabulary.texts``; collaboration (LLM guidance) and plots consume it.
+        ``sigmoid(scale * cos(c, z) + bias)``: the quantity the loss trains. Column order
+        follows ``self.vocabulary.texts``; collaboration (LLM guidance) and plots consume it.
         """
         context = self.backbone.context(
             self.backbone.encode_image(batch[self.config.camera_key]),
             self.backbone.cached_instructions(_tasks(batch)),
         )
-        primitives = self.backbone.cached_text(self.vocabulary.texts, normalized=True)
+        primitives = self.backbone.cached_text(self.scored_texts, normalized=True)
         logits = self.backbone.logit_scale.clamp(max=np.log(100.0)).exp() * context @ primitives.T
         if self.backbone.logit_bias is not None:
             logits = logits + self.backbone.logit_bias

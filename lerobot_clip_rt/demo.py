@@ -1,0 +1,281 @@
+"""``clip-rt-demo``: the whole CLIP-RT loop on CPU with the embedded tiny backbone.
+
+1. the scripted operator collects language-teleop demos in ``clip_rt_tabletop``;
+2. STA augments them;
+3. the converter writes LeRobotDatasets (with and without STA);
+4. ``lerobot-train --policy.type=clip_rt`` trains from ``configs/demo_tabletop.json``;
+5. ``lerobot-eval`` evaluates every task in the sim; a random-primitive baseline runs on the
+   same env seeds and step budgets;
+6. a results table, and plots: success per task and method, the training loss, and a t-SNE
+   of the 58 primitive embeddings (``clip-rt-plot``).
+
+Every stage leaves a ``.done`` marker; a rerun reuses finished stages unless ``--redo=true``.
+Ablations run through flags on the same data and budget: ``--methods='[clip_rt,passive,action,zero]'``
+(CLIP-RT-Passive: no STA data; CLIP-RT-Action: primitives as action tokens; CLIP-RT-Zero: no
+in-domain fine-tuning, which for the tiny backbone means its random initialisation),
+``--few_shot='[1,5]'`` (demos per task) and ``--single_task=true`` (one policy per task).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import random
+import re
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import draccus
+import numpy as np
+from tqdm import tqdm
+
+from lerobot_clip_rt.augmentation import AugmentConfig, augment_demos
+from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
+from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.teleop.cli import TeleopConfig, collect
+from lerobot_clip_rt.teleop.recording import episode_directories
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+METHODS = ("clip_rt", "passive", "action", "zero")
+
+
+@dataclass
+class DemoConfig:
+    output: Path = Path("outputs/demo")
+    tasks: list[str] = field(default_factory=lambda: ["point", "pick", "push"])
+    demos_per_task: int = 10
+    sta_per_demo: int = 3
+    # Methods trained and evaluated on the same data and budget (see the module docstring).
+    methods: list[str] = field(default_factory=lambda: ["clip_rt"])
+    # Extra CLIP-RT runs with only this many demos per task (and their STA), e.g. [1, 5].
+    few_shot: list[int] = field(default_factory=list)
+    # Also train one CLIP-RT policy per task and evaluate it on its own task.
+    single_task: bool = False
+    train_config: Path = CONFIGS / "demo_tabletop.json"
+    steps: int | None = None
+    eval_episodes: int = 10
+    image_size: int = 96
+    seed: int = 0
+    redo: bool = False
+
+    def __post_init__(self) -> None:
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown:
+            raise ValueError(f"unknown methods {unknown}; choose from {', '.join(METHODS)}")
+
+
+class Stages:
+    """Runs a stage once: its folder gets a ``.done`` marker when it finishes."""
+
+    def __init__(self, root: Path, redo: bool):
+        self.root, self.redo = root, redo
+
+    def run(self, name: str, work, *, title: str) -> Path:
+        folder = self.root / name
+        if (folder / ".done").exists() and not self.redo:
+            print(f"[demo] {title}: reusing {folder}")
+            return folder
+        shutil.rmtree(folder, ignore_errors=True)
+        folder.mkdir(parents=True)
+        start = time.perf_counter()
+        print(f"[demo] {title} ...")
+        work(folder)
+        (folder / ".done").write_text(f"{time.perf_counter() - start:.1f}\n")
+        print(f"[demo] {title}: done in {time.perf_counter() - start:.0f} s")
+        return folder
+
+
+def _bin(name: str) -> str:
+    return str(Path(sys.executable).parent / name)
+
+
+def _stream(command: list[str], log: Path, total: int | None, desc: str) -> None:
+    """Run a LeRobot CLI, keep its full output in ``log``, show a progress bar from its step logs."""
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
+    with log.open("w") as sink, tqdm(total=total, desc=desc, unit="step") as bar:
+        process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        for line in process.stdout:
+            sink.write(line)
+            match = re.search(r"\bstep:(\d+)", line)
+            if match and total:
+                bar.update(int(match.group(1)) - bar.n)
+        if process.wait() != 0:
+            raise RuntimeError(f"{command[0]} failed; see {log}")
+
+
+def _subset(source: Path, target: Path, demos_per_task: int) -> None:
+    """Link the first ``demos_per_task`` episodes of every task of a collection into ``target``."""
+    for episode in episode_directories(source):
+        if int(episode.name.split("_")[1]) < demos_per_task:
+            destination = target / "raw" / episode.parent.name / episode.name
+            destination.parent.mkdir(parents=True, exist_ok=True)
+            destination.symlink_to(episode.resolve())
+
+
+def run_demo(config: DemoConfig) -> dict:
+    stages = Stages(config.output, config.redo)
+    size = config.image_size
+    teleop = stages.run(
+        "teleop",
+        lambda d: collect(TeleopConfig(tasks=config.tasks, episodes=config.demos_per_task, operator="scripted",
+                                       output=d, seed=config.seed, observation_size=size)),
+        title=f"1/6 scripted language teleop, {config.demos_per_task} demos x {len(config.tasks)} tasks",
+    )  # fmt: skip
+    sta = stages.run(
+        "sta",
+        lambda d: augment_demos(AugmentConfig(input=teleop, output=d, per_demo=config.sta_per_demo, seed=config.seed,
+                                              observation_size=size)),
+        title=f"2/6 stochastic trajectory augmentation, {config.sta_per_demo} per demo",
+    )  # fmt: skip
+
+    def dataset(name: str, inputs: list[Path], tasks: list[str] | None = None) -> Path:
+        def work(folder: Path) -> None:
+            selected = inputs
+            if tasks is not None:  # keep only the episodes of these tasks
+                selected = []
+                for root in inputs:
+                    view = folder / "inputs" / root.name
+                    for index in (config.tasks.index(t) for t in tasks):
+                        src = root / "raw" / f"task_{index}"
+                        if src.exists():
+                            (view / "raw").mkdir(parents=True, exist_ok=True)
+                            (view / "raw" / src.name).symlink_to(src.resolve())
+                    selected.append(view)
+            convert(TeleopConvertConfig(inputs=selected, output=folder / "lerobot", repo_id=f"local/{name}",
+                                        image_size=size, overwrite=True))  # fmt: skip
+
+        return stages.run(f"datasets/{name}", work, title=f"3/6 LeRobotDataset '{name}'") / "lerobot"
+
+    full = dataset("full", [teleop, sta])
+    runs: dict[str, tuple[Path | None, dict]] = {}
+    for method in config.methods:
+        if method == "zero":
+            runs[method] = (None, {})
+        elif method == "passive":
+            runs[method] = (dataset("passive", [teleop]), {})
+        else:
+            runs[method] = (full, {"policy.action_representation": "tokens"} if method == "action" else {})
+    for shots in config.few_shot:
+
+        def subset_work(folder: Path, shots: int = shots) -> None:
+            _subset(teleop, folder / "teleop", shots)
+            _subset(sta, folder / "sta", shots * config.sta_per_demo)
+
+        view = stages.run(f"fewshot_{shots}", subset_work, title=f"few-shot view, {shots} demos per task")
+        runs[f"clip_rt_{shots}shot"] = (dataset(f"fewshot_{shots}", [view / "teleop", view / "sta"]), {})
+
+    steps = config.steps or json.loads(config.train_config.read_text())["steps"]
+    checkpoints: dict[str, Path | None] = {}
+    for name, (data, overrides) in runs.items():
+        checkpoints[name] = None if data is None else _train(stages, name, data, overrides, config, steps)
+    if config.single_task:
+        for task in config.tasks:
+            data = dataset(f"single_{task}", [teleop, sta], tasks=[task])
+            checkpoints[f"single_{task}"] = _train(stages, f"single_{task}", data, {}, config, steps)
+
+    results: dict[str, dict[str, float]] = {"random": {}}
+    for task in config.tasks:
+        folder = stages.run(
+            f"eval/random/{task}", lambda d, task=task: _random_baseline(task, d, config), title=f"5/6 random on {task}"
+        )
+        results["random"][task] = float((folder / "success.txt").read_text())
+    for name, checkpoint in checkpoints.items():
+        if name.startswith("single_"):
+            task = name.removeprefix("single_")
+            results.setdefault("clip_rt_single", {})[task] = _evaluate(stages, name, checkpoint, task, config)
+            continue
+        results[name] = {task: _evaluate(stages, name, checkpoint, task, config) for task in config.tasks}
+
+    report = config.output / "results.json"
+    report.write_text(json.dumps(results, indent=1))
+    _print_table(results, config.tasks)
+    _plots(config, results, checkpoints)
+    return results
+
+
+def _train(stages: Stages, name: str, data: Path, overrides: dict, config: DemoConfig, steps: int) -> Path:
+    def work(folder: Path) -> None:
+        command = [
+            _bin("lerobot-train"), f"--config_path={config.train_config}", f"--dataset.root={data}",
+            f"--dataset.repo_id=local/{name}", f"--output_dir={folder / 'run'}", f"--steps={steps}",
+            f"--seed={config.seed}", *(f"--{k}={v}" for k, v in overrides.items()),
+        ]  # fmt: skip
+        _stream(command, folder / "train.log", steps, f"train {name}")
+
+    return (
+        stages.run(f"train/{name}", work, title=f"4/6 lerobot-train {name}")
+        / "run"
+        / "checkpoints"
+        / "last"
+        / "pretrained_model"
+    )
+
+
+def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, config: DemoConfig) -> float:
+    def work(folder: Path) -> None:
+        policy = [f"--policy.path={checkpoint}"] if checkpoint else [
+            "--policy.type=clip_rt", "--policy.clip_model=clip-rt-tiny", "--policy.push_to_hub=false",
+        ]  # fmt: skip
+        command = [
+            _bin("lerobot-eval"), *policy, "--policy.device=cpu", "--env.type=clip_rt_tabletop", f"--env.task={task}",
+            f"--env.observation_width={config.image_size}", f"--env.observation_height={config.image_size}",
+            f"--eval.n_episodes={config.eval_episodes}", "--eval.batch_size=1", f"--seed={config.seed + 1000}",
+            f"--output_dir={folder / 'run'}",
+        ]  # fmt: skip
+        _stream(command, folder / "eval.log", None, f"eval {name} on {task}")
+        info = json.loads((folder / "run" / "eval_info.json").read_text())
+        (folder / "success.txt").write_text(f"{info['overall']['pc_success']}\n")
+
+    folder = stages.run(f"eval/{name}/{task}", work, title=f"5/6 lerobot-eval {name} on {task}")
+    return float((folder / "success.txt").read_text())
+
+
+def _random_baseline(task: str, folder: Path, config: DemoConfig) -> None:
+    """Uniformly random primitives on the seeds and budgets lerobot-eval uses."""
+    env = TabletopEnv(task, observation_width=config.image_size, observation_height=config.image_size)
+    rng = random.Random(config.seed)
+    successes = 0
+    for episode in range(config.eval_episodes):
+        env.reset(seed=config.seed + 1000 + episode)
+        for _ in range(env._max_episode_steps):
+            _, _, terminated, _, _ = env.step(LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))])
+            if terminated:
+                successes += 1
+                break
+    env.close()
+    (folder / "success.txt").write_text(f"{100.0 * successes / config.eval_episodes}\n")
+
+
+def _print_table(results: dict[str, dict[str, float]], tasks: list[str]) -> None:
+    print("\n| method | " + " | ".join(tasks) + " | average |")
+    print("|---" * (len(tasks) + 2) + "|")
+    for method, per_task in results.items():
+        values = [per_task.get(t) for t in tasks]
+        shown = [f"{v:.0f}%" if v is not None else "-" for v in values]
+        known = [v for v in values if v is not None]
+        print(f"| {method} | " + " | ".join(shown) + f" | {np.mean(known):.0f}% |")
+
+
+def _plots(config: DemoConfig, results: dict, checkpoints: dict[str, Path | None]) -> None:
+    from lerobot_clip_rt.plots import plot_loss, plot_success, plot_tsne
+
+    plots = config.output / "plots"
+    plots.mkdir(exist_ok=True)
+    plot_success(results, config.tasks, plots / "success_per_task.png")
+    logs = {n: config.output / "train" / n / "train.log" for n, c in checkpoints.items() if c is not None}
+    if logs:
+        plot_loss(logs, plots / "training_loss.png")
+    if checkpoints.get("clip_rt"):
+        plot_tsne(checkpoints["clip_rt"], plots / "primitive_tsne.png")
+    print(f"[demo] 6/6 plots in {plots}")
+
+
+def main() -> None:
+    logging.basicConfig(level=logging.WARNING)
+    run_demo(draccus.parse(DemoConfig))
