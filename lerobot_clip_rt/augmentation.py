@@ -243,7 +243,7 @@ def augment_demos(config: AugmentConfig) -> dict[str, int]:
     """Augment every demo; resumable (finished augmentations are kept). Returns counts."""
     counts = {"demos": 0, "kept": 0, "dropped": 0, "frames": 0}
     reasons: dict[str, int] = {}
-    envs: dict[str, TabletopEnv] = {}
+    envs: dict[tuple[str, int | None], TabletopEnv] = {}
     demos = [d for d in episode_directories(config.input) if episode_meta(d).get("complete")]
     for directory in tqdm(demos, desc="STA", unit="demo"):
         meta = episode_meta(directory)
@@ -251,10 +251,12 @@ def augment_demos(config: AugmentConfig) -> dict[str, int]:
             raise ValueError(f"{directory}: no sim seed/task in {EPISODE_META}; STA replays demos in the sim")
         steps = read_episode(directory)
         actions = np.stack([s.action for s in steps])
-        task = meta["task"]
-        if task not in envs:
+        task, distractors = meta["task"], meta.get("distractors")
+        if (task, distractors) not in envs:
             size = config.observation_size
-            envs[task] = TabletopEnv(task, observation_width=size, observation_height=size, max_episode_steps=10_000)
+            envs[task, distractors] = TabletopEnv(
+                task, observation_width=size, observation_height=size, max_episode_steps=10_000, distractors=distractors
+            )
         counts["demos"] += 1
         for k in range(config.per_demo):
             target = (
@@ -270,7 +272,7 @@ def augment_demos(config: AugmentConfig) -> dict[str, int]:
             rng = random.Random(f"{config.seed}/{directory.parent.name}/{directory.name}/{k}")
             trajectory = augment(actions, rng)
             writer = EpisodeWriter(target, {**meta, "source": "augmented", "augments": str(directory), "sta_index": k})
-            report = execute_in_sim(envs[task], meta["seed"], trajectory, writer, rng)
+            report = execute_in_sim(envs[task, distractors], meta["seed"], trajectory, writer, rng)
             if report.failure is not None:
                 shutil.rmtree(target)
                 counts["dropped"] += 1

@@ -48,7 +48,10 @@ METHODS = ("clip_rt", "passive", "action", "zero")
 @dataclass
 class DemoConfig:
     output: Path = Path("outputs/demo")
-    tasks: list[str] = field(default_factory=lambda: ["point", "pick", "push"])
+    tasks: list[str] = field(default_factory=lambda: ["point", "pick", "knock_over"])
+    # Extra objects besides those a task needs. CLIP-RT's fusion is additive (see the README),
+    # so the demo's default scenes hold only the task's own objects; None: the env's default.
+    distractors: int | None = 0
     demos_per_task: int = 10
     sta_per_demo: int = 3
     # Methods trained and evaluated on the same data and budget (see the module docstring).
@@ -124,7 +127,8 @@ def run_demo(config: DemoConfig) -> dict:
     teleop = stages.run(
         "teleop",
         lambda d: collect(TeleopConfig(tasks=config.tasks, episodes=config.demos_per_task, operator="scripted",
-                                       output=d, seed=config.seed, observation_size=size)),
+                                       output=d, seed=config.seed, observation_size=size,
+                                       distractors=config.distractors)),
         title=f"1/6 scripted language teleop, {config.demos_per_task} demos x {len(config.tasks)} tasks",
     )  # fmt: skip
     sta = stages.run(
@@ -225,6 +229,7 @@ def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, con
         command = [
             _bin("lerobot-eval"), *policy, "--policy.device=cpu", "--env.type=clip_rt_tabletop", f"--env.task={task}",
             f"--env.observation_width={config.image_size}", f"--env.observation_height={config.image_size}",
+            *([f"--env.distractors={config.distractors}"] if config.distractors is not None else []),
             f"--eval.n_episodes={config.eval_episodes}", "--eval.batch_size=1", f"--seed={config.seed + 1000}",
             f"--output_dir={folder / 'run'}",
         ]  # fmt: skip
@@ -238,7 +243,8 @@ def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, con
 
 def _random_baseline(task: str, folder: Path, config: DemoConfig) -> None:
     """Uniformly random primitives on the seeds and budgets lerobot-eval uses."""
-    env = TabletopEnv(task, observation_width=config.image_size, observation_height=config.image_size)
+    size = config.image_size
+    env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors)
     rng = random.Random(config.seed)
     successes = 0
     for episode in range(config.eval_episodes):

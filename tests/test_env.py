@@ -126,3 +126,15 @@ def test_scenes_are_randomised_by_seed():
     env.reset(seed=2)
     assert env.task_description == first[0]
     np.testing.assert_allclose(env.robot.body_pose(env.episode.target)[0], first[1])
+
+
+def test_distractors_option_keeps_only_the_objects_the_task_needs():
+    on_table = {}
+    for task, distractors in (("point", 0), ("push", 0), ("point", None)):
+        env = TabletopEnv(task, distractors=distractors)
+        env.reset(seed=5)
+        on_table[task, distractors] = [b for b in env.episode.colors if env.robot.body_pose(b)[0][2] > -0.1]
+        env.close()
+    assert len(on_table["point", 0]) == 1
+    assert len(on_table["push", 0]) == 2
+    assert len(on_table["point", None]) == 3

@@ -25,6 +25,8 @@ class ClipRTTabletopEnv(EnvConfig):
     visualization_height: int = 256
     # None uses the task's own step budget.
     episode_length: int | None = None
+    # Extra objects besides the ones the task needs; None uses the task's default (two).
+    distractors: int | None = None
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
         default_factory=lambda: {
@@ -59,4 +61,5 @@ class ClipRTTabletopEnv(EnvConfig):
             "visualization_width": self.visualization_width,
             "visualization_height": self.visualization_height,
             "max_episode_steps": self.episode_length,
+            "distractors": self.distractors,
         }

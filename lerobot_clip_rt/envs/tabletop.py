@@ -40,10 +40,12 @@ class TabletopEnv(gym.Env):
         visualization_width: int = 256,
         visualization_height: int = 256,
         max_episode_steps: int | None = None,
+        distractors: int | None = None,
     ):
         if task not in TASKS:
             raise ValueError(f"unknown tabletop task '{task}'; choose one of {', '.join(TASKS)}")
         self.task = TASKS[task]
+        self.distractors = distractors
         self.render_mode = render_mode
         self._max_episode_steps = max_episode_steps or self.task.max_steps
         self._size = (observation_height, observation_width)
@@ -70,7 +72,7 @@ class TabletopEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
         self.robot.reset()
-        self.episode = self.task.setup(self.robot, self.np_random)
+        self.episode = self.task.setup(self.robot, self.np_random, self.distractors)
         self.robot.settle()
         self.steps = 0
         return self._observation(), self._info(clipped=False, reached_error=0.0)

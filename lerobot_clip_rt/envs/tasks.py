@@ -59,9 +59,14 @@ class Task:
     max_steps: int
     objects: tuple[str, ...]
     """Kinds on the table: the target first, then the reference, then distractors."""
+    needed: int = 1
+    """How many of ``objects`` the task itself uses (the rest are distractors)."""
 
-    def setup(self, robot: TabletopRobot, rng: np.random.Generator) -> Episode:
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
+        """Draw a scene; ``distractors`` caps the extra objects (None: the task's default)."""
         bodies = self._draw_bodies(rng)
+        if distractors is not None:
+            bodies = bodies[: self.needed + distractors]
         for body in KIND_OF:
             robot.set_in_scene(body, body in bodies)
         colors = dict(zip(bodies, rng.choice(list(COLORS), size=len(bodies), replace=False), strict=True))
@@ -142,9 +147,10 @@ class PlaceTask(Task):
     """Starts with the object already in the closed gripper, as in the paper."""
 
     name, max_steps, objects = "place", 25, ("dice", "plate", "cup")
+    needed = 2
 
-    def setup(self, robot: TabletopRobot, rng: np.random.Generator) -> Episode:
-        episode = super().setup(robot, rng)
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
+        episode = super().setup(robot, rng, distractors)
         position, rotation = robot.tcp_pose()
         robot.set_body_pose(episode.target, position + rotation @ np.array([0, 0, -0.02]))
         robot.data.qpos[robot.finger_qpos] = FINGER_OPEN / 2
@@ -166,6 +172,7 @@ def _resting_on(robot: TabletopRobot, body: str, plate: str) -> bool:
 
 class PushTask(Task):
     name, max_steps, objects = "push", 40, ("dice", "dice", "cup")
+    needed = 2
 
     def instruction(self, episode: Episode) -> str:
         return f"push the {episode.describe(episode.target)} to the {episode.describe(episode.reference)}"
@@ -178,6 +185,7 @@ class MoveTask(Task):
     """Pick the object up, carry it and put it down near the reference."""
 
     name, max_steps, objects = "move", 40, ("cup", "plate", "dice")
+    needed = 2
 
     def instruction(self, episode: Episode) -> str:
         return f"move the {episode.describe(episode.target)} near the {episode.describe(episode.reference)}"

@@ -43,6 +43,8 @@ class TeleopConfig:
     llm: LLMConfig = field(default_factory=LLMConfig)
     seed: int = 0
     observation_size: int = 128
+    # Extra objects besides the ones the task needs; None uses the task's default.
+    distractors: int | None = None
     # Scripted collection gives up on a task after this many failed episodes in a row.
     max_failures: int = 20
 
@@ -95,7 +97,8 @@ def collect(config: TeleopConfig) -> dict[str, dict[str, int]]:
     translator = make_translator(config)
     report: dict[str, dict[str, int]] = {}
     for task_index, task in enumerate(config.tasks):
-        env = TabletopEnv(task, observation_width=config.observation_size, observation_height=config.observation_size)
+        size = config.observation_size
+        env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors)
         task_dir = config.output / "raw" / f"task_{task_index}"
         done = _complete_episodes(task_dir)
         stats = {"kept": done, "failed": 0}
@@ -105,7 +108,8 @@ def collect(config: TeleopConfig) -> dict[str, dict[str, int]]:
         while stats["kept"] < config.episodes:
             directory = _free_episode_dir(task_dir)
             env.reset(seed=seed)
-            writer = EpisodeWriter(directory, {"task": task, "seed": seed, "instruction": env.task_description})
+            meta = {"task": task, "seed": seed, "distractors": config.distractors, "instruction": env.task_description}
+            writer = EpisodeWriter(directory, meta)
             outcome = _run(config, env, translator, writer, seed)
             seed += 1
             if config.operator == "scripted" and not outcome.success:
