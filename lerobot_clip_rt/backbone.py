@@ -11,6 +11,7 @@ pretrained weights and trains on a CPU in minutes.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from pathlib import Path
 
 import open_clip
@@ -115,7 +116,7 @@ class ClipBackbone(nn.Module):
     def invalidate_cache(self) -> None:
         self._text_cache.clear()
 
-    def _apply(self, fn, recurse: bool = True):
+    def _apply(self, fn: Callable, recurse: bool = True) -> ClipBackbone:
         self.invalidate_cache()
         return super()._apply(fn, recurse)
 

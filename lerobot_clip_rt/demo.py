@@ -27,6 +27,7 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -79,7 +80,7 @@ class Stages:
     def __init__(self, root: Path, redo: bool):
         self.root, self.redo = root, redo
 
-    def run(self, name: str, work, *, title: str) -> Path:
+    def run(self, name: str, work: Callable[[Path], object], *, title: str) -> Path:
         folder = self.root / name
         if (folder / ".done").exists() and not self.redo:
             print(f"[demo] {title}: reusing {folder}")

@@ -9,6 +9,7 @@ motion vocabulary; the best one is executed through its lookup action.
 from __future__ import annotations
 
 import random
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -65,7 +66,9 @@ class ClipRTPolicy(PreTrainedPolicy):
         self.reset()
 
     @classmethod
-    def from_pretrained(cls, pretrained_name_or_path, *, config: ClipRTConfig | None = None, **kwargs: Any):
+    def from_pretrained(
+        cls, pretrained_name_or_path: str | Path, *, config: ClipRTConfig | None = None, **kwargs: Any
+    ) -> ClipRTPolicy:
         """Load a saved policy; the backbone is built without fetching its original weights."""
         return super().from_pretrained(pretrained_name_or_path, config=config, load_backbone_weights=False, **kwargs)
 
