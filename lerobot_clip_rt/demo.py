@@ -285,4 +285,6 @@ def _plots(config: DemoConfig, results: dict, checkpoints: dict[str, Path | None
 
 def main() -> None:
     logging.basicConfig(level=logging.WARNING)
+    # The demo's datasets hold images, not videos: LeRobot's video-decoder fallback notice is noise here.
+    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
     run_demo(draccus.parse(DemoConfig))
