@@ -29,3 +29,24 @@ def test_demo_runs_every_stage_and_reuses_them(tmp_path, capsys):
 
     run_demo(config)  # a rerun reuses every finished stage
     assert capsys.readouterr().out.count("reusing") >= 6
+
+
+def test_demo_ablation_flags_run_on_the_same_data(tmp_path):
+    train_config = json.loads((CONFIGS / "demo_tabletop.json").read_text())
+    train_config.update(batch_size=4, log_freq=1, save_freq=1)
+    (tmp_path / "train.json").write_text(json.dumps(train_config))
+    config = DemoConfig(
+        output=tmp_path / "demo", tasks=["point"], demos_per_task=2, sta_per_demo=1, steps=1, eval_episodes=1,
+        methods=["passive", "action"], few_shot=[1], single_task=True, train_config=tmp_path / "train.json",
+    )  # fmt: skip
+    results = run_demo(config)
+    assert set(results) == {"random", "passive", "action", "clip_rt_1shot", "clip_rt_single"}
+    passive = json.loads((tmp_path / "demo/datasets/passive/lerobot/meta/info.json").read_text())
+    full = json.loads((tmp_path / "demo/datasets/full/lerobot/meta/info.json").read_text())
+    one_shot = json.loads((tmp_path / "demo/datasets/fewshot_1/lerobot/meta/info.json").read_text())
+    assert passive["total_episodes"] == 2 < full["total_episodes"]
+    assert one_shot["total_episodes"] < full["total_episodes"]
+    action_config = json.loads(
+        (tmp_path / "demo/train/action/run/checkpoints/last/pretrained_model/config.json").read_text()
+    )
+    assert action_config["action_representation"] == "tokens"
