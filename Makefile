@@ -18,3 +18,4 @@ lint: .venv/.installed
 
 bench: .venv/.installed
 	.venv/bin/python benchmarks/bench_inference.py
+	.venv/bin/python benchmarks/bench_env.py
