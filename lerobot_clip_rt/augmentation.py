@@ -35,6 +35,7 @@ from lerobot_clip_rt.teleop.recording import (
     episode_meta,
     read_episode,
 )
+from lerobot_clip_rt.teleop.session import step_and_record
 from lerobot_clip_rt.vocabulary import (
     GRIPPER_KEEP,
     NO_MOTION,
@@ -198,29 +199,21 @@ class ExecutionReport:
 def execute_in_sim(
     env: TabletopEnv, seed: int, steps: list[AugmentedStep], writer: EpisodeWriter, rng: random.Random
 ) -> ExecutionReport:
-    """Replay an augmented trajectory from the demo's initial scene, recording each kept step."""
-    env.reset(seed=seed)
+    """Replay an augmented trajectory from the demo's initial scene, recording each kept step.
+
+    A failing trajectory may leave steps in ``writer``'s folder; the caller discards it.
+    """
+    observation, _ = env.reset(seed=seed)
     recorded = 0
     for step in steps:
-        image, prev_pose, prev_joint = env.camera_image(), env.state()[:6], env.joints()
-        _, _, _, _, info = env.step(step.action)
+        supervision = supervision_for(step.action, rng) if step.recorded else None
+        image = observation["pixels"]["image"]
+        observation, _, _, info = step_and_record(env, step.action, image, writer, supervision, "augmented")
         if info["clipped"]:
             return ExecutionReport(recorded, False, f"a {step.kind} step left the workspace")
         if info["reached_error"] > MAX_REACH_ERROR_M:
             return ExecutionReport(recorded, False, f"a {step.kind} step was blocked by a collision")
-        if step.recorded:
-            writer.write_step(
-                image=image,
-                instruction=env.task_description,
-                supervision=supervision_for(step.action, rng),
-                action=info["executed_action"],
-                prev_eef_pose=prev_pose,
-                eef_pose=env.state()[:6],
-                prev_joint=prev_joint,
-                joint=env.joints(),
-                source="augmented",
-            )
-            recorded += 1
+        recorded += step.recorded
     success = bool(env.task.success(env.robot, env.episode))
     return ExecutionReport(
         recorded, success, None if success else "the augmented trajectory does not complete the task"

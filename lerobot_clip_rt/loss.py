@@ -17,6 +17,14 @@ def pairwise_labels(motion_keys: Tensor) -> Tensor:
     return (motion_keys[:, None] == motion_keys[None, :]).float()
 
 
+def pairwise_logits(
+    context: Tensor, supervision: Tensor, logit_scale: Tensor, logit_bias: Tensor | None = None
+) -> Tensor:
+    """``exp(clamped logit_scale) * cos + bias`` for every (context, supervision) pair."""
+    logits = logit_scale.clamp(0, MAX_LOGIT_SCALE).exp() * context @ supervision.T
+    return logits if logit_bias is None else logits + logit_bias
+
+
 def contrastive_imitation_loss(
     context: Tensor,
     supervision: Tensor,
@@ -32,9 +40,7 @@ def contrastive_imitation_loss(
     scaled by ``exp(logit_scale)`` (plus an optional bias) before the sigmoid; the paper's
     equation leaves the scale out, the authors' code has it.
     """
-    logits = logit_scale.clamp(0, MAX_LOGIT_SCALE).exp() * context @ supervision.T
-    if logit_bias is not None:
-        logits = logits + logit_bias
+    logits = pairwise_logits(context, supervision, logit_scale, logit_bias)
     return F.binary_cross_entropy_with_logits(logits, pairwise_labels(motion_keys))
 
 

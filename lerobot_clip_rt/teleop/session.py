@@ -25,6 +25,36 @@ class EpisodeOutcome:
     clipped: int
 
 
+def step_and_record(
+    env: TabletopEnv,
+    action: np.ndarray,
+    image: np.ndarray,
+    writer: EpisodeWriter,
+    supervision: str | None,
+    source: str = "teleop",
+) -> tuple[dict, bool, bool, dict]:
+    """Execute ``action``; record it with ``image`` (the view before it) unless ``supervision`` is None.
+
+    The executed action (after workspace clipping) is what gets recorded. Returns
+    ``(observation, terminated, truncated, info)``.
+    """
+    prev_pose, prev_joint = env.state()[:6], env.joints()
+    observation, _, terminated, truncated, info = env.step(action)
+    if supervision is not None:
+        writer.write_step(
+            image=image,
+            instruction=env.task_description,
+            supervision=supervision,
+            action=info["executed_action"],
+            prev_eef_pose=prev_pose,
+            eef_pose=env.state()[:6],
+            prev_joint=prev_joint,
+            joint=env.joints(),
+            source=source,
+        )
+    return observation, terminated, truncated, info
+
+
 def run_episode(
     env: TabletopEnv,
     say: Callable[[np.ndarray], str],
@@ -51,22 +81,10 @@ def run_episode(
             refused += 1
             tell(f"not executed: {err}")
             continue
-        prev_pose, prev_joint = env.state()[:6], env.joints()
-        observation, _, terminated, truncated, info = env.step(translation.action)
-        action = info["executed_action"]
+        observation, terminated, truncated, info = step_and_record(env, translation.action, image, writer, text)
         if info["clipped"]:
             clipped += 1
             tell("the workspace limit shortened that motion")
-        writer.write_step(
-            image=image,
-            instruction=env.task_description,
-            supervision=text,
-            action=action,
-            prev_eef_pose=prev_pose,
-            eef_pose=env.state()[:6],
-            prev_joint=prev_joint,
-            joint=env.joints(),
-        )
         steps += 1
         image = observation["pixels"]["image"]
         success = bool(info["is_success"])

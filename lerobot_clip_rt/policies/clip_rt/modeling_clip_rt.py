@@ -20,7 +20,7 @@ from torch import Tensor
 from torchvision.transforms import v2
 
 from lerobot_clip_rt.backbone import ClipBackbone
-from lerobot_clip_rt.loss import contrastive_imitation_loss, motion_keys_from
+from lerobot_clip_rt.loss import contrastive_imitation_loss, motion_keys_from, pairwise_logits
 from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipRTConfig
 from lerobot_clip_rt.supervision import SupervisionTable
 from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, NO_MOTION, MotionVocabulary, sample_paraphrase
@@ -171,10 +171,7 @@ class ClipRTPolicy(PreTrainedPolicy):
             self.backbone.cached_instructions(_tasks(batch)),
         )
         primitives = self.backbone.cached_text(self.scored_texts, normalized=True)
-        logits = self.backbone.logit_scale.clamp(max=np.log(100.0)).exp() * context @ primitives.T
-        if self.backbone.logit_bias is not None:
-            logits = logits + self.backbone.logit_bias
-        return torch.sigmoid(logits)
+        return torch.sigmoid(pairwise_logits(context, primitives, self.backbone.logit_scale, self.backbone.logit_bias))
 
     def rank_primitives(self, batch: dict[str, Any]) -> list[list[tuple[str, float]]]:
         """Per batch row, every primitive text with its score, best first."""
