@@ -18,7 +18,13 @@ from PIL import Image
 from tqdm import tqdm
 
 from lerobot_clip_rt.supervision import SUPERVISION_FEATURES
-from lerobot_clip_rt.teleop.recording import DONE, Step, episode_directories, episode_meta, read_episode
+from lerobot_clip_rt.teleop.recording import (
+    DONE,
+    Step,
+    complete_episode_directories,
+    episode_directories,
+    read_episode,
+)
 from lerobot_clip_rt.vocabulary import MotionVocabulary, gripper_commands_to_states
 
 from .writer import DatasetWriter, push_to_hub
@@ -84,18 +90,20 @@ def convert(config: TeleopConvertConfig) -> dict[str, int]:
     """Convert every complete episode under ``config.inputs``; returns counts."""
     if config.default_source not in ("teleop", "augmented"):
         raise ValueError("--default_source must be 'teleop' or 'augmented'")
-    episodes = [(root, d) for root in config.inputs for d in episode_directories(Path(root))]
-    if not episodes:
+    found = sum(len(episode_directories(Path(root))) for root in config.inputs)
+    if not found:
         raise ValueError(f"no episodes (raw/task_<i>/episode_<j>) under {[str(p) for p in config.inputs]}")
-    skipped = sum(1 for _, d in episodes if not episode_meta(d).get("complete"))
-    episodes = [(root, d) for root, d in episodes if episode_meta(d).get("complete")]
+    episodes = [d for root in config.inputs for d in complete_episode_directories(Path(root))]
+    skipped = found - len(episodes)
     if skipped:
         logging.warning("skipping %d incomplete episodes (collection was interrupted)", skipped)
-    first = next(s for s in read_episode(episodes[0][1]) if s.supervision.lower() != DONE)
+    if not episodes:
+        raise ValueError(f"all {found} episodes under {[str(p) for p in config.inputs]} are incomplete")
+    first = next(s for s in read_episode(episodes[0]) if s.supervision.lower() != DONE)
     shape = (config.image_size, config.image_size, 3) if config.image_size else _image(first, None).shape
     with DatasetWriter(config.output, config.repo_id, config.fps, features(shape), config.robot_type,
                        overwrite=config.overwrite) as writer:  # fmt: skip
-        for _, directory in tqdm(episodes, desc="convert teleop", unit="episode"):
+        for directory in tqdm(episodes, desc="convert teleop", unit="episode"):
             steps = [s for s in read_episode(directory, config.default_source) if s.supervision.lower() != DONE]
             if steps and _image(steps[0], config.image_size).shape != shape:
                 raise ValueError(f"{directory}: image shape differs from the first episode's {shape}; set --image_size")

@@ -31,7 +31,7 @@ from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.teleop.recording import (
     EPISODE_META,
     EpisodeWriter,
-    episode_directories,
+    complete_episode_directories,
     episode_meta,
     read_episode,
 )
@@ -237,7 +237,7 @@ def augment_demos(config: AugmentConfig) -> dict[str, int]:
     counts = {"demos": 0, "kept": 0, "dropped": 0, "frames": 0}
     reasons: dict[str, int] = {}
     envs: dict[tuple[str, int | None], TabletopEnv] = {}
-    demos = [d for d in episode_directories(config.input) if episode_meta(d).get("complete")]
+    demos = complete_episode_directories(config.input)
     for directory in tqdm(demos, desc="STA", unit="demo"):
         meta = episode_meta(directory)
         if "seed" not in meta or "task" not in meta:

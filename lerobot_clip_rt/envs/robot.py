@@ -63,6 +63,16 @@ def _object_bodies() -> str:
     return "\n".join(bodies)
 
 
+def _finger(name: str, side: int) -> str:
+    """One finger: a pad sliding along the tool x axis, outwards on its own side when opening."""
+    return (
+        f'<body name="{name}" pos="0 0 0.055" gravcomp="1">'
+        f'<joint name="{name}" type="slide" axis="{side} 0 0" range="0 {FINGER_OPEN}" damping="5"/>'
+        f'<geom type="box" size="0.006 0.012 0.04" pos="{0.006 * side} 0 0.04" rgba="0.85 0.85 0.85 1" '
+        f'mass="0.05" friction="1.5 0.01 0.001"/></body>'
+    )
+
+
 def scene_xml(width: int, height: int) -> str:
     """The MJCF of the table, arm, gripper, object pool and the fixed camera."""
     return f"""
@@ -114,18 +124,8 @@ def scene_xml(width: int, height: int) -> str:
                   <body name="gripper" pos="0 0.082 0" quat="0.7071 -0.7071 0 0" gravcomp="1">
                     <geom type="box" size="0.05 0.02 0.025" pos="0 0 0.03" material="dark" mass="0.4"/>
                     <site name="tcp" pos="0 0 0.13" size="0.005" rgba="1 0 0 0"/>
-                    <body name="finger_left" pos="0 0 0.055" gravcomp="1">
-                      <joint name="finger_left" type="slide" axis="1 0 0" range="0 {FINGER_OPEN}"
-                             damping="5"/>
-                      <geom type="box" size="0.006 0.012 0.04" pos="0.006 0 0.04" rgba="0.85 0.85 0.85 1"
-                            mass="0.05" friction="1.5 0.01 0.001"/>
-                    </body>
-                    <body name="finger_right" pos="0 0 0.055" gravcomp="1">
-                      <joint name="finger_right" type="slide" axis="-1 0 0" range="0 {FINGER_OPEN}"
-                             damping="5"/>
-                      <geom type="box" size="0.006 0.012 0.04" pos="-0.006 0 0.04" rgba="0.85 0.85 0.85 1"
-                            mass="0.05" friction="1.5 0.01 0.001"/>
-                    </body>
+                    {_finger("finger_left", 1)}
+                    {_finger("finger_right", -1)}
                   </body>
                 </body>
               </body>

@@ -166,3 +166,8 @@ def episode_directories(root: Path) -> list[Path]:
 
     tasks = sorted((p for p in base.glob("task_*") if p.is_dir()), key=number)
     return [e for t in tasks for e in sorted((p for p in t.glob("episode_*") if p.is_dir()), key=number)]
+
+
+def complete_episode_directories(root: Path) -> list[Path]:
+    """The episodes under ``root`` whose collection finished (see ``episode_meta``)."""
+    return [d for d in episode_directories(root) if episode_meta(d).get("complete")]
