@@ -7,9 +7,12 @@ import sys
 
 import draccus
 
-from .teleop import TeleopConvertConfig, convert
+from . import oxe, teleop
 
-CONVERTERS = {"teleop": (TeleopConvertConfig, convert)}
+CONVERTERS = {
+    "teleop": (teleop.TeleopConvertConfig, teleop.convert),
+    "oxe": (oxe.OxeConvertConfig, oxe.convert),
+}
 
 
 def main(argv: list[str] | None = None) -> None:

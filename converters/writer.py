@@ -16,7 +16,10 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 
 class DatasetWriter:
-    """Context manager: ``with DatasetWriter(...) as w: w.add_episode(frames)``; finalised on exit."""
+    """Context manager: ``with DatasetWriter(...) as w: w.add_episode(frames)``; finalised on exit.
+
+    With no episode added, exiting raises, or with ``allow_empty`` writes nothing at all.
+    """
 
     def __init__(
         self,
@@ -26,6 +29,7 @@ class DatasetWriter:
         features: dict[str, dict],
         robot_type: str | None = None,
         overwrite: bool = False,
+        allow_empty: bool = False,
     ):
         self.output = Path(output)
         if self.output.exists() and not overwrite:
@@ -34,6 +38,7 @@ class DatasetWriter:
         shutil.rmtree(self.staging, ignore_errors=True)
         self.output.parent.mkdir(parents=True, exist_ok=True)
         self.repo_id = repo_id
+        self.allow_empty = allow_empty
         self.dataset = LeRobotDataset.create(
             repo_id, fps=fps, features=features, root=self.staging, robot_type=robot_type, use_videos=False,
             image_writer_threads=4,
@@ -69,6 +74,8 @@ class DatasetWriter:
             return
         if self.episodes == 0:
             shutil.rmtree(self.staging, ignore_errors=True)
+            if self.allow_empty:  # e.g. one parallel task whose shards had nothing to keep
+                return
             raise ValueError("nothing to write: no episode was converted")
         self.dataset.finalize()
         if self.output.exists():
