@@ -211,7 +211,7 @@ def convert_units(config: OxeConvertConfig, units: list[tuple[int, int]], output
                 shard = source.dataset.shards[j]
                 for episode in source.dataset.episodes(
                     shard, source.record_keys(), skipped if config.on_error == "skip" else None
-                ):  # noqa: E501
+                ):
                     progress.update()
                     where = f"{shard}: record {episode.tfds_id.rsplit('__', 1)[1]}"
                     try:

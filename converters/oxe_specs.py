@@ -134,7 +134,7 @@ def standardize(spec: OxeSpec, values: dict[str, np.ndarray]) -> tuple[np.ndarra
     if translation.shape[1] != 3 or rotation.shape[1] != 3:
         raise ValueError(
             f"expected 3 translation and 3 rotation values, got {translation.shape[1]} and {rotation.shape[1]}"
-        )  # noqa: E501
+        )
     if spec.gripper is None:
         gripper = np.full(length, float(spec.gripper_convention == "always_open"))
     else:
@@ -167,7 +167,7 @@ _FLAT_CLOSED = {
     "rotation": "action[3:6]",
     "gripper": "action[6:7]",
     "gripper_convention": "closed",
-}  # noqa: E501
+}
 # robosuite / deoxys OSC controllers map [-1, 1] to at most 5 cm and 0.5 rad per step
 _OSC_SCALES = {"translation_scale": 0.05, "rotation_scale": 0.5}
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.distributed as dist
+import torch.distributed.nn.functional as dist_nn
 import torch.nn.functional as F
 from torch import Tensor
 
@@ -56,3 +58,23 @@ def motion_keys_from(motion_ids: Tensor, actions: Tensor) -> Tensor:
         _, inverse = torch.unique(actions[unknown], dim=0, return_inverse=True)
         keys[unknown] = int(motion_ids.max().clamp(min=0)) + 1 + inverse
     return keys
+
+
+def gather_batches(*tensors: Tensor) -> tuple[Tensor, ...]:
+    """Concatenate each tensor over data-parallel processes (rank order), as the authors do.
+
+    With ``accelerate launch`` on N GPUs every process then scores the global batch, so the
+    loss sees N x B in-batch negatives; float tensors keep their gradient through the gather.
+    Without torch.distributed (or with one process) the tensors come back unchanged.
+    """
+    if not (dist.is_available() and dist.is_initialized()) or dist.get_world_size() == 1:
+        return tensors
+    gathered = []
+    for tensor in tensors:
+        if tensor.requires_grad:
+            gathered.append(torch.cat(dist_nn.all_gather(tensor), dim=0))
+        else:
+            parts = [torch.empty_like(tensor) for _ in range(dist.get_world_size())]
+            dist.all_gather(parts, tensor.contiguous())
+            gathered.append(torch.cat(parts, dim=0))
+    return tuple(gathered)

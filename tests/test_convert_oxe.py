@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -256,3 +257,25 @@ def test_dataset_without_a_spec_is_refused_until_a_spec_file_adds_it(tmp_path):
     dataset = LeRobotDataset("local/oxe", root=config.output)
     assert counts["episodes"] == 3 and dataset.meta.robot_type == "my_arm"
     assert (dataset[0]["oxe_action"][3:6] == 0).all()  # no rotation selector: zeros
+
+
+def test_pretraining_config_trains_on_two_processes_with_accelerate(tmp_path):
+    dataset = tmp_path / "oxe"
+    convert(OxeConvertConfig(inputs=[folder("viola"), folder("jaco_play")], output=dataset, image_size=32, fps=10))
+    bin_dir = Path(sys.executable).parent
+    config = Path(__file__).resolve().parents[1] / "configs" / "pretrain_oxe.json"
+    result = subprocess.run(
+        [str(bin_dir / "accelerate"), "launch", "--multi_gpu", "--num_processes=2", "--num_machines=1",
+         "--mixed_precision=no", "--dynamo_backend=no", str(bin_dir / "lerobot-train"), f"--config_path={config}",
+         "--policy.clip_model=clip-rt-tiny", "--policy.clip_pretrained=null", "--policy.device=cpu",
+         "--policy.use_amp=false", f"--dataset.root={dataset}", "--steps=3", "--batch_size=4", "--num_workers=0",
+         "--log_freq=1", "--save_freq=3", f"--output_dir={tmp_path / 'train'}"],
+        capture_output=True, text=True, timeout=600, env={**os.environ, "ACCELERATE_USE_CPU": "1"},
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    log = result.stdout + result.stderr
+    assert "Effective batch size: 4 x 2 = 8" in log
+    # the loss compares the batch gathered from both processes
+    sizes = [float(part.split(":")[1]) for part in log.split() if part.startswith("contrastive_batch:")]
+    assert sizes == [8.0, 8.0, 8.0]
+    assert (tmp_path / "train" / "checkpoints" / "000003" / "pretrained_model" / "model.safetensors").is_file()

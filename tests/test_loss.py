@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
+import torch.nn.functional as F
 
 from lerobot_clip_rt.backbone import DEFAULT_INSTRUCTION_PROMPT, ClipBackbone
-from lerobot_clip_rt.loss import contrastive_imitation_loss, motion_keys_from, pairwise_labels
+from lerobot_clip_rt.loss import contrastive_imitation_loss, gather_batches, motion_keys_from, pairwise_labels
 
 
 def _softplus(x: float) -> float:
@@ -59,3 +61,49 @@ def test_gradients_reach_both_towers():
     for name in ("visual.conv1.weight", "token_embedding.weight", "text_projection", "logit_scale"):
         grad = dict(backbone.clip.named_parameters())[name].grad
         assert grad is not None and grad.abs().sum() > 0, name
+
+
+def _gathered_loss_worker(rank: int, world: int, port: int, results) -> None:
+    import torch.distributed as dist
+
+    dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
+    try:
+        context, supervision, keys, scale = _global_batch()
+        local = slice(rank * 3, rank * 3 + 3)
+        mine_c = context[local].clone().requires_grad_(True)
+        mine_s = supervision[local].clone().requires_grad_(True)
+        all_c, all_s, all_keys = gather_batches(mine_c, mine_s, keys[local])
+        loss = contrastive_imitation_loss(all_c, all_s, all_keys, scale)
+        loss.backward()
+        results[rank] = (loss.item(), mine_c.grad.clone(), all_keys.clone())
+    finally:
+        dist.destroy_process_group()
+
+
+def _global_batch():
+    generator = torch.Generator().manual_seed(0)
+    context = F.normalize(torch.randn(6, 8, generator=generator), dim=-1)
+    supervision = F.normalize(torch.randn(6, 8, generator=generator), dim=-1)
+    return context, supervision, torch.tensor([0, 1, 0, 2, 1, 3]), torch.tensor(2.0)
+
+
+def test_gathered_loss_over_two_processes_equals_the_loss_on_the_global_batch():
+    import socket
+
+    import torch.multiprocessing as mp
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    results = mp.Manager().dict()
+    mp.spawn(_gathered_loss_worker, args=(2, port, results), nprocs=2, join=True)
+    context, supervision, keys, scale = _global_batch()
+    context.requires_grad_(True)
+    expected = contrastive_imitation_loss(context, supervision, keys, scale)
+    expected.backward()
+    for rank in (0, 1):
+        loss, grad, gathered_keys = results[rank]
+        assert loss == pytest.approx(expected.item(), rel=1e-6)
+        assert torch.equal(gathered_keys, keys)
+        # each process holds the global loss; DDP averages, so the local gradient is world x the share
+        torch.testing.assert_close(grad, 2 * context.grad[rank * 3 : rank * 3 + 3], rtol=1e-5, atol=1e-6)

@@ -20,7 +20,7 @@ from torch import Tensor
 from torchvision.transforms import v2
 
 from lerobot_clip_rt.backbone import ClipBackbone
-from lerobot_clip_rt.loss import contrastive_imitation_loss, motion_keys_from, pairwise_logits
+from lerobot_clip_rt.loss import contrastive_imitation_loss, gather_batches, motion_keys_from, pairwise_logits
 from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipRTConfig
 from lerobot_clip_rt.supervision import SupervisionTable
 from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, NO_MOTION, MotionVocabulary, sample_paraphrase
@@ -148,14 +148,17 @@ class ClipRTPolicy(PreTrainedPolicy):
             self.backbone.encode_image(images), self.backbone.encode_instructions(_tasks(batch))
         )
         supervision = F.normalize(self.backbone.encode_text(texts), dim=-1)
-        keys = motion_keys_from(motion_ids, batch[ACTION])
+        context, supervision, motion_ids, actions = gather_batches(context, supervision, motion_ids, batch[ACTION])
+        keys = motion_keys_from(motion_ids, actions)
         loss = contrastive_imitation_loss(
             context, supervision, keys, self.backbone.logit_scale, self.backbone.logit_bias
         )
         with torch.no_grad():
             best = (context @ supervision.T).argmax(dim=1)
             accuracy = (keys[best] == keys).float().mean().item()
-        return loss, {"retrieval_accuracy": accuracy, "logit_scale": self.backbone.logit_scale.exp().item()}
+        # contrastive_batch: samples the loss compares (all processes' under accelerate launch)
+        metrics = {"retrieval_accuracy": accuracy, "logit_scale": self.backbone.logit_scale.exp().item()}
+        return loss, metrics | {"contrastive_batch": float(len(keys))}
 
     # ------------------------------------------------------------------------------ inference
 
