@@ -7,11 +7,12 @@ import sys
 
 import draccus
 
-from . import oxe, teleop
+from . import libero, oxe, teleop
 
 CONVERTERS = {
     "teleop": (teleop.TeleopConvertConfig, teleop.convert),
     "oxe": (oxe.OxeConvertConfig, oxe.convert),
+    "libero": (libero.LiberoConvertConfig, libero.convert),
 }
 
 

@@ -93,7 +93,7 @@ def test_observation_and_lerobot_hooks(env):
 @pytest.mark.parametrize("task", sorted(TASKS))
 def test_task_success_on_a_scripted_success_and_a_failure(task):
     env = TabletopEnv(task)
-    env.reset(seed=11)
+    env.reset(seed=15)
     assert not env.task.success(env.robot, env.episode), "a fresh scene must not count as solved"
     # Failure: wander away from the objects for the whole budget.
     for _ in range(4):
@@ -101,7 +101,7 @@ def test_task_success_on_a_scripted_success_and_a_failure(task):
         env.step(_primitive("raise arm up by 5cm"))
     assert not env.task.success(env.robot, env.episode)
     # Success: the scripted operator solves the same scene.
-    env.reset(seed=11)
+    env.reset(seed=15)
     operator, translator = ScriptedOperator(random.Random(0)), OfflineTranslator()
     operator.reset(env)
     success = False

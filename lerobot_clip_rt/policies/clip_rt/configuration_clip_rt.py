@@ -12,37 +12,26 @@ from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
 from lerobot_clip_rt.backbone import DEFAULT_INSTRUCTION_PROMPT, resolve_pretrained
 
 
-@PreTrainedConfig.register_subclass("clip_rt")
 @dataclass
-class ClipRTConfig(PreTrainedConfig):
-    """CLIP-RT: an open_clip model scoring language motion primitives against image + instruction.
+class ClipBackboneConfig(PreTrainedConfig):
+    """Settings every policy on the open_clip backbone shares (CLIP-RT and CLIP-RT+).
 
-    Defaults follow the paper and the authors' fine-tuning recipe (batch 16, lr 5e-6, AdamW
-    (0.9, 0.98), eps 1e-6, weight decay 0.1 except on norms, biases and the logit scale,
-    100 warmup steps, cosine decay).
+    Optimiser defaults follow the authors' fine-tuning recipe (lr 5e-6, AdamW (0.9, 0.98),
+    eps 1e-6, weight decay 0.1 except on norms, biases and the logit scale, cosine decay).
     """
 
     # Backbone: an open_clip model name and a pretrained tag or checkpoint file. The embedded
     # `clip-rt-tiny` has no pretrained weights and is what the demo and the tests use.
     clip_model: str = "ViT-H-14-378-quickgelu"
     clip_pretrained: str | None = "dfn5b"
-    # Starting value of the learnable logit bias; None trains without one, like the paper.
-    logit_bias_init: float | None = None
-
     instruction_prompt: str = DEFAULT_INSTRUCTION_PROMPT
-    # JSON object {primitive text: action vector}; None uses the paper's 58 primitives.
-    # Actions are language, so a new list can be swapped in at inference without retraining.
-    primitives_path: str | None = None
-    # How primitives are written: "language" (CLIP-RT) or "tokens", one rare BPE token per
-    # primitive with the language supervision ignored (the paper's CLIP-RT-Action ablation).
-    action_representation: str = "language"
     # Camera the policy looks at; None takes the first image feature.
     image_key: str | None = None
     # RandomResizedCrop scale range used while training (the authors' augmentation).
     train_crop_scale: tuple[float, float] = (0.9, 1.0)
 
     # The backbone sees CLIP-normalised images (the processor applies open_clip's mean/std),
-    # and the actions are lookup vectors in physical units: nothing else is normalised.
+    # and the actions are used in their own units: nothing else is normalised.
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
             "VISUAL": NormalizationMode.IDENTITY,
@@ -63,10 +52,6 @@ class ClipRTConfig(PreTrainedConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         self.clip_pretrained = resolve_pretrained(self.clip_model, self.clip_pretrained)
-        if self.action_representation not in ("language", "tokens"):
-            raise ValueError(
-                f"action_representation must be 'language' or 'tokens', got '{self.action_representation}'"
-            )
         low, high = self.train_crop_scale
         if not 0 < low <= high <= 1:
             raise ValueError(f"train_crop_scale must satisfy 0 < low <= high <= 1, got {self.train_crop_scale}")
@@ -92,11 +77,11 @@ class ClipRTConfig(PreTrainedConfig):
 
     def validate_features(self) -> None:
         if not self.image_features:
-            raise ValueError("clip_rt needs an image input feature (observation.images.*)")
+            raise ValueError(f"{self.type} needs an image input feature (observation.images.*)")
         if self.image_key is not None and self.image_key not in self.image_features:
             raise ValueError(f"image_key '{self.image_key}' is not an image feature: {list(self.image_features)}")
         if "action" not in self.output_features:
-            raise ValueError("clip_rt needs an 'action' output feature")
+            raise ValueError(f"{self.type} needs an 'action' output feature")
         action_feature = self.output_features["action"]
         if action_feature.type is not FeatureType.ACTION or len(action_feature.shape) != 1:
             raise ValueError(f"'action' must be a 1D action feature, got {action_feature}")
@@ -117,3 +102,28 @@ class ClipRTConfig(PreTrainedConfig):
             peak_lr=self.optimizer_lr,
             decay_lr=self.scheduler_decay_lr,
         )
+
+
+@PreTrainedConfig.register_subclass("clip_rt")
+@dataclass
+class ClipRTConfig(ClipBackboneConfig):
+    """CLIP-RT: an open_clip model scoring language motion primitives against image + instruction.
+
+    Training defaults follow the authors' fine-tuning recipe (batch 16, 100 warmup steps).
+    """
+
+    # Starting value of the learnable logit bias; None trains without one, like the paper.
+    logit_bias_init: float | None = None
+    # JSON object {primitive text: action vector}; None uses the paper's 58 primitives.
+    # Actions are language, so a new list can be swapped in at inference without retraining.
+    primitives_path: str | None = None
+    # How primitives are written: "language" (CLIP-RT) or "tokens", one rare BPE token per
+    # primitive with the language supervision ignored (the paper's CLIP-RT-Action ablation).
+    action_representation: str = "language"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.action_representation not in ("language", "tokens"):
+            raise ValueError(
+                f"action_representation must be 'language' or 'tokens', got '{self.action_representation}'"
+            )

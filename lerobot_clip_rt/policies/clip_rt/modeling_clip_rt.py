@@ -21,7 +21,7 @@ from torchvision.transforms import v2
 
 from lerobot_clip_rt.backbone import ClipBackbone
 from lerobot_clip_rt.loss import contrastive_imitation_loss, gather_batches, motion_keys_from, pairwise_logits
-from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipRTConfig
+from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipBackboneConfig, ClipRTConfig
 from lerobot_clip_rt.supervision import SupervisionTable
 from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, NO_MOTION, MotionVocabulary, sample_paraphrase
 
@@ -30,7 +30,59 @@ TASK = "task"
 INDEX = "index"
 
 
-class ClipRTPolicy(PreTrainedPolicy):
+class ClipBackbonePolicy(PreTrainedPolicy):
+    """What CLIP-RT and CLIP-RT+ share: the open_clip backbone, its image and instruction
+    embeddings, the training crop, loading without the original weights, and the optimiser groups."""
+
+    config_class = ClipBackboneConfig  # a base: only its subclasses are registered policies
+    name = "clip_backbone"
+
+    def __init__(self, config: ClipBackboneConfig, load_backbone_weights: bool = True, logit_bias_init=None):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.backbone = ClipBackbone(
+            config.clip_model,
+            config.clip_pretrained,
+            config.instruction_prompt,
+            load_weights=load_backbone_weights,
+            logit_bias_init=logit_bias_init,
+        )
+        image_size = self.backbone.clip.visual.image_size
+        self._train_crop = v2.RandomResizedCrop(image_size, scale=config.train_crop_scale, antialias=True)
+
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config=None, **kwargs: Any):
+        """Load a saved policy; the backbone is built without fetching its original weights."""
+        return super().from_pretrained(pretrained_name_or_path, config=config, load_backbone_weights=False, **kwargs)
+
+    def get_optim_params(self) -> list[dict[str, Any]]:
+        """No weight decay on norms, biases and the logit scale/bias (as the authors train)."""
+        decay, no_decay = [], []
+        for name, param in self.named_parameters():
+            if not param.requires_grad:
+                continue
+            exempt = param.ndim < 2 or "logit_" in name or ".ln" in name or "bias" in name
+            (no_decay if exempt else decay).append(param)
+        return [{"params": decay}, {"params": no_decay, "weight_decay": 0.0}]
+
+    def embed(self, batch: dict[str, Any], for_loss: bool) -> tuple[Tensor, Tensor]:
+        """Raw image and instruction embeddings (B, D) each.
+
+        For a loss the instructions are encoded with gradients (and the text cache dropped:
+        the weights are about to change), and images are cropped in training mode; otherwise
+        each instruction's embedding comes from the backbone's cache.
+        """
+        images = batch[self.config.camera_key]
+        if not for_loss:
+            return self.backbone.encode_image(images), self.backbone.cached_instructions(_tasks(batch))
+        self.backbone.invalidate_cache()
+        if self.training:
+            images = torch.stack([self._train_crop(image) for image in images])
+        return self.backbone.encode_image(images), self.backbone.encode_instructions(_tasks(batch))
+
+
+class ClipRTPolicy(ClipBackbonePolicy):
     """CLIP-RT as a LeRobot policy.
 
     ``select_action`` encodes only the image per step: the primitive embeddings and each
@@ -47,30 +99,12 @@ class ClipRTPolicy(PreTrainedPolicy):
         load_backbone_weights: bool = True,
         **kwargs: Any,
     ):
-        super().__init__(config)
-        config.validate_features()
-        self.config = config
-        self.backbone = ClipBackbone(
-            config.clip_model,
-            config.clip_pretrained,
-            config.instruction_prompt,
-            load_weights=load_backbone_weights,
-            logit_bias_init=config.logit_bias_init,
-        )
+        super().__init__(config, load_backbone_weights, logit_bias_init=config.logit_bias_init)
         self.supervision = SupervisionTable.from_dataset_root(dataset_meta.root) if dataset_meta is not None else None
-        image_size = self.backbone.clip.visual.image_size
-        self._train_crop = v2.RandomResizedCrop(image_size, scale=config.train_crop_scale, antialias=True)
         self.set_vocabulary(
             MotionVocabulary.from_json(config.primitives_path) if config.primitives_path else MotionVocabulary.default()
         )
         self.reset()
-
-    @classmethod
-    def from_pretrained(
-        cls, pretrained_name_or_path: str | Path, *, config: ClipRTConfig | None = None, **kwargs: Any
-    ) -> ClipRTPolicy:
-        """Load a saved policy; the backbone is built without fetching its original weights."""
-        return super().from_pretrained(pretrained_name_or_path, config=config, load_backbone_weights=False, **kwargs)
 
     # ------------------------------------------------------------------------------ vocabulary
 
@@ -96,16 +130,6 @@ class ClipRTPolicy(PreTrainedPolicy):
         self._gripper_state: Tensor | None = None
 
     # ------------------------------------------------------------------------------ training
-
-    def get_optim_params(self) -> list[dict[str, Any]]:
-        """No weight decay on norms, biases and the logit scale/bias (as the authors train)."""
-        decay, no_decay = [], []
-        for name, param in self.named_parameters():
-            if not param.requires_grad:
-                continue
-            exempt = param.ndim < 2 or "logit_" in name or ".ln" in name or "bias" in name
-            (no_decay if exempt else decay).append(param)
-        return [{"params": decay}, {"params": no_decay, "weight_decay": 0.0}]
 
     def supervision_targets(self, batch: dict[str, Any]) -> tuple[list[str], Tensor]:
         """Supervision text and primitive id (NO_MOTION if none) of every frame in the batch.
@@ -139,14 +163,8 @@ class ClipRTPolicy(PreTrainedPolicy):
         return texts, torch.from_numpy(motion_ids).to(actions.device)
 
     def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
-        self.backbone.invalidate_cache()  # the weights are about to change
-        images = batch[self.config.camera_key]
-        if self.training:
-            images = torch.stack([self._train_crop(image) for image in images])
         texts, motion_ids = self.supervision_targets(batch)
-        context = self.backbone.context(
-            self.backbone.encode_image(images), self.backbone.encode_instructions(_tasks(batch))
-        )
+        context = self.backbone.context(*self.embed(batch, for_loss=True))
         supervision = F.normalize(self.backbone.encode_text(texts), dim=-1)
         context, supervision, motion_ids, actions = gather_batches(context, supervision, motion_ids, batch[ACTION])
         keys = motion_keys_from(motion_ids, actions)
@@ -169,10 +187,7 @@ class ClipRTPolicy(PreTrainedPolicy):
         ``sigmoid(scale * cos(c, z) + bias)``: the quantity the loss trains. Column order
         follows ``self.vocabulary.texts``; collaboration (LLM guidance) and plots consume it.
         """
-        context = self.backbone.context(
-            self.backbone.encode_image(batch[self.config.camera_key]),
-            self.backbone.cached_instructions(_tasks(batch)),
-        )
+        context = self.backbone.context(*self.embed(batch, for_loss=False))
         primitives = self.backbone.cached_text(self.scored_texts, normalized=True)
         return torch.sigmoid(pairwise_logits(context, primitives, self.backbone.logit_scale, self.backbone.logit_bias))
 

@@ -1,0 +1,251 @@
+"""LIBERO demonstration hdf5 files -> LeRobotDataset v3 in the schema of LeRobot's LIBERO datasets.
+
+Per frame: ``observation.images.image`` (agentview) and ``observation.images.image2`` (wrist),
+the 8D ``observation.state`` (EEF position, axis-angle, two gripper finger positions), the
+7D ``action`` (OSC delta pose in [-1, 1], gripper -1 open / +1 close) and task = the
+benchmark's task language.
+
+Orientation: LIBERO renders with OpenGL's convention (upside down) and LeRobot's LIBERO env
+processor rotates every camera frame by 180 degrees before the policy sees it. Frames are
+therefore stored rotated the same way, so training and evaluation images agree.
+
+No-ops are dropped as OpenVLA's ``no_noops`` datasets do: a step whose first six action
+values have norm < 1e-4 and whose gripper command equals the previous kept step's.
+
+``--discretize_k=K`` writes the discretised variant of the paper's Appendix E-D instead: each
+action axis is replaced by its nearest of K per-axis k-means centres, and every distinct
+discretised action gets a language label and an id, so plain ``clip_rt`` trains on LIBERO
+with the vocabulary saved as ``meta/clip_rt_vocabulary.json``.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import h5py
+import numpy as np
+from sklearn.cluster import KMeans
+from tqdm import tqdm
+
+from lerobot_clip_rt.supervision import SUPERVISION_FEATURES
+from lerobot_clip_rt.vocabulary import MotionVocabulary
+
+from .writer import DatasetWriter, push_to_hub
+
+CAMERAS = {"observation.images.image": "agentview_rgb", "observation.images.image2": "eye_in_hand_rgb"}
+VOCABULARY_NAME = "clip_rt_vocabulary.json"
+DISCRETIZE_CHOICES = (8, 16, 32, 64, 128)
+NOOP_THRESHOLD = 1e-4
+# robosuite's OSC_POSE controller maps [-1, 1] to at most 5 cm and 0.5 rad per step
+OSC_MAX_TRANSLATION_M, OSC_MAX_ROTATION_RAD = 0.05, 0.5
+_SCENE_PREFIX = re.compile(r"^[A-Z0-9_]*SCENE\d+_")
+
+
+@dataclass
+class LiberoConvertConfig:
+    # LIBERO *_demo.hdf5 files, or folders holding them (one task per file).
+    inputs: list[Path] = field(default_factory=list)
+    output: Path = Path("outputs/libero")
+    repo_id: str = "local/libero"
+    fps: int = 20  # LIBERO's control rate
+    # Resize both cameras to this square size (the no_noops releases use 256); None keeps 128.
+    image_size: int | None = None
+    drop_noops: bool = True
+    # Write the discretised variant (Appendix E-D) with K per-axis k-means centres.
+    discretize_k: int | None = None
+    seed: int = 0
+    robot_type: str = "panda"
+    overwrite: bool = False
+    push_to_hub: bool = False
+    private: bool = False
+
+
+def task_language(path: Path) -> str:
+    """The benchmark's task language from the file name (LIBERO names files after it)."""
+    name = path.name.removesuffix(".hdf5").removesuffix("_demo")
+    return _SCENE_PREFIX.sub("", name).replace("_", " ")
+
+
+def noop_mask(actions: np.ndarray) -> np.ndarray:
+    """True for the steps OpenVLA's no-op filter drops."""
+    keep, previous = np.ones(len(actions), dtype=bool), None
+    for t, action in enumerate(actions):
+        still = np.linalg.norm(action[:6]) < NOOP_THRESHOLD
+        if still and (previous is None or action[6] == previous[6]):
+            keep[t] = False
+        else:
+            previous = action
+    return ~keep
+
+
+def orient(frames: np.ndarray, convention: str, where: str) -> np.ndarray:
+    """Frames as LeRobot's LIBERO env processor hands them to a policy (rotated 180 degrees)."""
+    if convention == "opengl":
+        return frames[:, ::-1, ::-1]
+    if convention == "opencv":  # already flipped vertically when recorded
+        return frames[:, :, ::-1]
+    raise ValueError(f"{where}: unknown macros_image_convention {convention!r} (expected opengl or opencv)")
+
+
+@dataclass
+class Demo:
+    where: str
+    task: str
+    images: dict[str, np.ndarray]
+    state: np.ndarray
+    actions: np.ndarray
+
+
+def _read(handle: h5py.File, path: Path, name: str, drop_noops: bool) -> Demo:
+    where = f"{path}: data/{name}"
+    group = handle["data"][name]
+    try:
+        actions = np.asarray(group["actions"], dtype=np.float64)
+        obs = group["obs"]
+        state = np.concatenate([obs["ee_states"][:], obs["gripper_states"][:]], axis=1)
+        convention = handle["data"].attrs.get("macros_image_convention", "opengl")
+        if isinstance(convention, bytes):
+            convention = convention.decode()
+        images = {key: orient(obs[source][:], convention, where) for key, source in CAMERAS.items()}
+    except KeyError as err:
+        raise ValueError(f"{where}: missing dataset {err}") from err
+    if actions.ndim != 2 or actions.shape[1] != 7:
+        raise ValueError(f"{where}/actions: expected shape (T, 7), got {actions.shape}")
+    if not np.isfinite(actions).all():
+        raise ValueError(f"{where}/actions: NaN or inf at step {int(np.argwhere(~np.isfinite(actions))[0][0])}")
+    lengths = {len(actions), len(state), *(len(v) for v in images.values())}
+    if len(lengths) != 1:
+        raise ValueError(f"{where}: actions, states and images have different lengths {sorted(lengths)}")
+    keep = ~noop_mask(actions) if drop_noops else np.ones(len(actions), dtype=bool)
+    if not keep.any():
+        raise ValueError(f"{where}: no step left (empty, or only no-ops)")
+    return Demo(where, task_language(path), {k: v[keep] for k, v in images.items()}, state[keep], actions[keep])
+
+
+def input_files(inputs: list[Path]) -> list[Path]:
+    files = []
+    for path in map(Path, inputs):
+        found = sorted(path.glob("*_demo.hdf5")) if path.is_dir() else [path]
+        if not found or not all(p.is_file() for p in found):
+            raise FileNotFoundError(f"{path}: no LIBERO *_demo.hdf5 file")
+        files += found
+    return files
+
+
+def demo_names(handle: h5py.File, path: Path) -> list[str]:
+    if "data" not in handle:
+        raise ValueError(f"{path}: no 'data' group (not a LIBERO demonstration file)")
+    names = [n for n in handle["data"] if n.startswith("demo_")]
+    return sorted(names, key=lambda n: int(n.removeprefix("demo_")))
+
+
+def fit_discretizer(actions: np.ndarray, k: int, seed: int) -> list[np.ndarray]:
+    """Per-axis k-means centres (fewer where an axis has fewer distinct values, e.g. the gripper)."""
+    centres = []
+    for axis in range(actions.shape[1]):
+        values = actions[:, axis : axis + 1]
+        clusters = min(k, len(np.unique(values)))
+        model = KMeans(n_clusters=clusters, n_init=4, random_state=seed).fit(values)
+        centres.append(np.sort(model.cluster_centers_.ravel()))
+    return centres
+
+
+def discretize(actions: np.ndarray, centres: list[np.ndarray]) -> np.ndarray:
+    return np.stack([c[np.abs(actions[:, [i]] - c[None]).argmin(axis=1)] for i, c in enumerate(centres)], axis=1)
+
+
+_AXIS_WORDS = (
+    ("move back", "move forward"), ("move right", "move left"), ("lower", "raise"),
+    ("roll counterclockwise", "roll clockwise"), ("tilt up", "tilt down"), ("rotate left", "rotate right"),
+)  # fmt: skip
+
+
+def describe(action: np.ndarray, decimals: int = 1) -> str:
+    """Language for one discretised LIBERO action, in physical units ("move forward 1.2 cm, ...")."""
+    parts = []
+    for axis, value in enumerate(action[:6]):
+        if axis < 3:
+            amount, unit = abs(value) * OSC_MAX_TRANSLATION_M * 100, "cm"
+        else:
+            amount, unit = np.degrees(abs(value) * OSC_MAX_ROTATION_RAD), "degrees"
+        if round(amount, decimals) > 0:
+            parts.append(f"{_AXIS_WORDS[axis][int(value > 0)]} {amount:.{decimals}f} {unit}")
+    parts.append("close the gripper" if action[6] > 0 else "keep the gripper open")
+    return ", ".join(parts)
+
+
+def features(image_size: int) -> dict[str, dict]:
+    image = {"dtype": "image", "shape": (image_size, image_size, 3), "names": ["height", "width", "channels"]}
+    return {
+        **{key: dict(image) for key in CAMERAS},
+        "observation.state": {
+            "dtype": "float32",
+            "shape": (8,),
+            "names": ["x", "y", "z", "ax", "ay", "az", "g1", "g2"],
+        },
+        "action": {"dtype": "float32", "shape": (7,), "names": ["x", "y", "z", "roll", "pitch", "yaw", "gripper"]},
+    }
+
+
+def _resize(frame: np.ndarray, size: int) -> np.ndarray:
+    if frame.shape[0] == size:
+        return np.ascontiguousarray(frame)
+    shrinking = frame.shape[0] > size
+    return cv2.resize(frame, (size, size), interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_CUBIC)
+
+
+def convert(config: LiberoConvertConfig) -> dict:
+    """Convert every demo of every input file; returns counts (and the L1 error when discretising)."""
+    if config.discretize_k is not None and config.discretize_k not in DISCRETIZE_CHOICES:
+        raise ValueError(f"--discretize_k must be one of {DISCRETIZE_CHOICES}")
+    files = input_files(config.inputs)
+    demos: list[Demo] = []
+    original_steps = 0
+    for path in tqdm(files, desc="read LIBERO", unit="file"):
+        with h5py.File(path, "r") as handle:
+            for name in demo_names(handle, path):
+                original_steps += len(handle["data"][name]["actions"])
+                demos.append(_read(handle, path, name, config.drop_noops))
+    size = config.image_size or demos[0].images["observation.images.image"].shape[1]
+    spec = features(size)
+    kept = sum(len(d.actions) for d in demos)
+    counts: dict = {"files": len(files), "episodes": len(demos), "noops_dropped": original_steps - kept}
+    vocabulary = None
+    if config.discretize_k is not None:
+        every = np.concatenate([d.actions for d in demos])
+        centres = fit_discretizer(every, config.discretize_k, config.seed)
+        for demo in demos:
+            demo.actions = discretize(demo.actions, centres)
+        counts["l1_to_original"] = float(np.abs(np.concatenate([d.actions for d in demos]) - every).mean())
+        distinct = np.unique(np.concatenate([d.actions for d in demos]), axis=0)
+        texts = next(t for d in range(1, 6) if len(set(t := [describe(a, d) for a in distinct])) == len(distinct))
+        vocabulary = MotionVocabulary(tuple(texts), distinct.astype(np.float32))
+        spec.update(SUPERVISION_FEATURES)
+        counts["vocabulary"] = len(texts)
+    with DatasetWriter(config.output, config.repo_id, config.fps, spec, config.robot_type,
+                       overwrite=config.overwrite) as writer:  # fmt: skip
+        for demo in tqdm(demos, desc="write LIBERO", unit="episode"):
+            ids = None if vocabulary is None else vocabulary.match_actions(demo.actions, atol=1e-6)
+            frames = []
+            for t in range(len(demo.actions)):
+                frame = {key: _resize(demo.images[key][t], size) for key in CAMERAS}
+                frame["observation.state"] = demo.state[t].astype(np.float32)
+                frame["action"] = demo.actions[t].astype(np.float32)
+                frame["task"] = demo.task
+                if ids is not None:
+                    frame["supervision"] = vocabulary.texts[ids[t]]
+                    frame["motion_id"] = np.array([ids[t]], dtype=np.int64)
+                frames.append(frame)
+            writer.add_episode(frames, where=demo.where)
+        counts["frames"] = writer.frames
+        if vocabulary is not None:
+            vocabulary.to_json(writer.staging / "meta" / VOCABULARY_NAME)
+    if "l1_to_original" in counts:
+        logging.info("k=%d: mean L1 to the original actions %.4f", config.discretize_k, counts["l1_to_original"])
+    if config.push_to_hub:
+        push_to_hub(config.output, config.repo_id, private=config.private)
+    return counts

@@ -1,0 +1,73 @@
+"""CLIP-RT+ (paper Section V): CLIP-RT's backbone with an action decoder, trained with L1 on chunks."""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from lerobot_clip_rt.decoder import ActionDecoder, text_tower_shape
+from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ACTION, ClipBackbonePolicy
+from lerobot_clip_rt.policies.clip_rt_plus.configuration_clip_rt_plus import ClipRTPlusConfig
+
+ACTION_IS_PAD = "action_is_pad"
+
+
+class ClipRTPlusPolicy(ClipBackbonePolicy):
+    """Predicts ``chunk_size`` actions per query; ``select_action`` serves them from a queue."""
+
+    config_class = ClipRTPlusConfig
+    name = "clip_rt_plus"
+
+    def __init__(
+        self,
+        config: ClipRTPlusConfig,
+        dataset_meta: Any | None = None,
+        load_backbone_weights: bool = True,
+        **kwargs: Any,
+    ):
+        super().__init__(config, load_backbone_weights)
+        width, layers, heads, quick_gelu = text_tower_shape(config.clip_model)
+        self.decoder = ActionDecoder(
+            embed_dim=self.backbone.embed_dim,
+            chunk_size=config.chunk_size,
+            action_dim=config.output_features[ACTION].shape[0],
+            width=config.decoder_width or width,
+            layers=config.decoder_layers or layers,
+            heads=config.decoder_heads or heads,
+            quick_gelu=quick_gelu,
+            head_hidden_dim=config.head_hidden_dim,
+        )
+        self.reset()
+
+    def reset(self) -> None:
+        self._queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
+
+    def _chunk(self, batch: dict[str, Any], for_loss: bool) -> Tensor:
+        image, instruction = self.embed(batch, for_loss=for_loss)
+        return self.decoder(F.normalize(image, dim=-1), F.normalize(instruction, dim=-1))
+
+    def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
+        """L1 between the predicted and the dataset's chunk, steps past the episode end masked."""
+        predicted = self._chunk(batch, for_loss=True)
+        target = batch[ACTION]
+        valid = ~batch[ACTION_IS_PAD] if ACTION_IS_PAD in batch else torch.ones(target.shape[:2], dtype=torch.bool)
+        valid = valid.to(target.device)[..., None].expand_as(target)
+        loss = (predicted - target).abs()[valid].mean()
+        return loss, {"l1_first_step": (predicted[:, 0] - target[:, 0]).abs().mean().item()}
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
+        """(B, chunk_size, action_dim) in one decoder pass."""
+        return self._chunk(batch, for_loss=False)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
+        """The next queued action; a new chunk is predicted when the queue is empty."""
+        if not self._queue:
+            chunk = self.predict_action_chunk(batch)[:, : self.config.n_action_steps]
+            self._queue.extend(chunk.transpose(0, 1))
+        return self._queue.popleft()
