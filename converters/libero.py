@@ -103,16 +103,17 @@ class Demo:
 def _read(handle: h5py.File, path: Path, name: str, drop_noops: bool) -> Demo:
     where = f"{path}: data/{name}"
     group = handle["data"][name]
-    try:
-        actions = np.asarray(group["actions"], dtype=np.float64)
-        obs = group["obs"]
-        state = np.concatenate([obs["ee_states"][:], obs["gripper_states"][:]], axis=1)
-        convention = handle["data"].attrs.get("macros_image_convention", "opengl")
-        if isinstance(convention, bytes):
-            convention = convention.decode()
-        images = {key: orient(obs[source][:], convention, where) for key, source in CAMERAS.items()}
-    except KeyError as err:
-        raise ValueError(f"{where}: missing dataset {err}") from err
+    required = ["actions", "obs/ee_states", "obs/gripper_states", *(f"obs/{source}" for source in CAMERAS.values())]
+    missing = [key for key in required if key not in group]
+    if missing:
+        raise ValueError(f"{where}: missing dataset(s) {missing}")
+    actions = np.asarray(group["actions"], dtype=np.float64)
+    obs = group["obs"]
+    state = np.concatenate([obs["ee_states"][:], obs["gripper_states"][:]], axis=1)
+    convention = handle["data"].attrs.get("macros_image_convention", "opengl")
+    if isinstance(convention, bytes):
+        convention = convention.decode()
+    images = {key: orient(obs[source][:], convention, where) for key, source in CAMERAS.items()}
     if actions.ndim != 2 or actions.shape[1] != 7:
         raise ValueError(f"{where}/actions: expected shape (T, 7), got {actions.shape}")
     if not np.isfinite(actions).all():

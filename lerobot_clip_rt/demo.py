@@ -106,9 +106,10 @@ def _stream(command: list[str], log: Path, total: int | None, desc: str) -> None
         process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         for line in process.stdout:
             sink.write(line)
-            match = re.search(r"\bstep:(\d+)", line)
-            if match and total:
-                bar.update(int(match.group(1)) - bar.n)
+            # LeRobot's own tqdm bar ("| 2650/3000 [") is exact; its log lines round ("step:3K")
+            done = re.findall(r"\|\s*(\d+)/\d+ \[", line)
+            if done and total:
+                bar.update(int(done[-1]) - bar.n)
         if process.wait() != 0:
             raise RuntimeError(f"{command[0]} failed; see {log}")
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Create .venv/ with Python >= 3.12 and install this project into it (editable, with dev tools).
+# Create .venv/ with Python >= 3.12 and install this project into it (editable, with dev tools and LIBERO).
 # Looks for $PYTHON, then python3.12/3.13/python3 on PATH, then pyenv's installed versions.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,5 +28,5 @@ if [ ! -x .venv/bin/python ]; then
   "$python" -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e ".[dev]"
+.venv/bin/python -m pip install --quiet -e ".[dev,libero]"
 touch .venv/.installed

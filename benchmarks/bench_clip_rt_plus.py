@@ -1,0 +1,79 @@
+"""CLIP-RT+ vs CLIP-RT inference: actions per second and latency per call, same backbone.
+
+CLIP-RT returns one action per call (image encoded, primitives and instruction cached);
+CLIP-RT+ returns a chunk of 8 actions per call (image encoded, instruction cached, one
+decoder pass). Random weights, batch 1. On a CUDA machine the default is the paper's
+ViT-H-14-378 configuration in fp32 and bf16 (autocast); on a CPU, the embedded tiny model and
+ViT-B-32 in fp32.
+
+Run: ``.venv/bin/python benchmarks/bench_clip_rt_plus.py [--models ...] [--dtypes fp32 bf16] [--steps 30]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+
+import torch
+from bench_inference import IMAGE_KEY, interleaved_median_ms
+from lerobot.configs.types import FeatureType, PolicyFeature
+
+from lerobot_clip_rt import ClipRTConfig, ClipRTPlusConfig
+from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
+from lerobot_clip_rt.policies.clip_rt_plus.modeling_clip_rt_plus import ClipRTPlusPolicy
+
+
+def policies(model: str, device: str) -> tuple[ClipRTPolicy, ClipRTPlusPolicy]:
+    common = {
+        "clip_model": model, "clip_pretrained": None, "device": device,
+        "input_features": {IMAGE_KEY: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 128, 128))},
+    }  # fmt: skip
+    clip_rt = ClipRTPolicy(ClipRTConfig(**common, output_features={"action": PolicyFeature(FeatureType.ACTION, (7,))}))
+    plus = ClipRTPlusPolicy(
+        ClipRTPlusConfig(**common, output_features={"action": PolicyFeature(FeatureType.ACTION, (7,))})
+    )
+    return clip_rt.to(device).eval(), plus.to(device).eval()
+
+
+def bench(model: str, dtype: str, steps: int, device: str) -> dict[str, float]:
+    clip_rt, plus = policies(model, device)
+    size = clip_rt.backbone.clip.visual.image_size
+    size = size[0] if isinstance(size, tuple) else size
+    batch = {IMAGE_KEY: torch.randn(1, 3, size, size, device=device), "task": ["put the bowl on the plate"]}
+    autocast = torch.autocast(device, dtype=torch.bfloat16) if dtype == "bf16" else contextlib.nullcontext()
+    with autocast:
+        times = interleaved_median_ms(
+            {"clip_rt": lambda: clip_rt.select_action(batch), "clip_rt_plus": lambda: plus.predict_action_chunk(batch)},
+            steps,
+        )
+    chunk = plus.config.chunk_size
+    decoder = sum(p.numel() for p in plus.decoder.parameters()) / 1e6
+    return {
+        "clip_rt_ms": times["clip_rt"], "chunk_ms": times["clip_rt_plus"], "clip_rt_hz": 1000 / times["clip_rt"],
+        "plus_hz": 1000 * chunk / times["clip_rt_plus"], "decoder_m": decoder,
+    }  # fmt: skip
+
+
+def main() -> None:
+    cuda = torch.cuda.is_available()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--models", nargs="+", default=["ViT-H-14-378-quickgelu"] if cuda else ["clip-rt-tiny", "ViT-B-32"]
+    )
+    parser.add_argument("--dtypes", nargs="+", default=["fp32", "bf16"] if cuda else ["fp32"])
+    parser.add_argument("--steps", type=int, default=30)
+    args = parser.parse_args()
+    device = "cuda" if cuda else "cpu"
+    name = torch.cuda.get_device_name() if cuda else f"CPU, {torch.get_num_threads()} threads"
+    print(f"device: {name}")
+    print(f"{'model':24s} {'dtype':5s} {'decoder M':>9s} {'CLIP-RT ms':>10s} {'chunk ms':>9s} "
+          f"{'CLIP-RT act/s':>13s} {'CLIP-RT+ act/s':>14s} {'ratio':>6s}")  # fmt: skip
+    for model in args.models:
+        for dtype in args.dtypes:
+            r = bench(model, dtype, args.steps, device)
+            print(f"{model:24s} {dtype:5s} {r['decoder_m']:9.1f} {r['clip_rt_ms']:10.2f} {r['chunk_ms']:9.2f} "
+                  f"{r['clip_rt_hz']:13.1f} {r['plus_hz']:14.1f} {r['plus_hz'] / r['clip_rt_hz']:5.2f}x")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
