@@ -23,7 +23,13 @@ from lerobot_clip_rt.backbone import ClipBackbone
 from lerobot_clip_rt.loss import contrastive_imitation_loss, gather_batches, motion_keys_from, pairwise_logits
 from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipBackboneConfig, ClipRTConfig
 from lerobot_clip_rt.supervision import SupervisionTable
-from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, NO_MOTION, MotionVocabulary, sample_paraphrase
+from lerobot_clip_rt.vocabulary import (
+    GRIPPER_KEEP,
+    NO_MOTION,
+    MotionVocabulary,
+    fold_gripper_rotation,
+    sample_paraphrase,
+)
 
 ACTION = "action"
 TASK = "task"
@@ -201,12 +207,22 @@ class ClipRTPolicy(ClipBackbonePolicy):
 
     def actions_of(self, primitive_ids: Tensor) -> Tensor:
         """Lookup actions of chosen primitives, in the dataset's action space."""
-        actions = self.action_table[primitive_ids]
+        return self._resolve_gripper(self.action_table[primitive_ids])
+
+    def command_actions(self, commands: np.ndarray) -> Tensor:
+        """(N, 8) primitive-style commands (e.g. a translated correction) in the dataset's action space."""
+        commands = np.asarray(commands, dtype=np.float32)
+        if self.action_table.shape[1] == 7:
+            commands = fold_gripper_rotation(commands)
+        return self._resolve_gripper(torch.as_tensor(commands, device=self.action_table.device))
+
+    def _resolve_gripper(self, actions: Tensor) -> Tensor:
         if self._resolves_gripper:
             if self._gripper_state is None or len(self._gripper_state) != len(actions):
                 self._gripper_state = torch.ones(len(actions), device=actions.device)
             command = actions[:, 6]
             self._gripper_state = torch.where(command == GRIPPER_KEEP, self._gripper_state, (command > 0.5).float())
+            actions = actions.clone()
             actions[:, 6] = self._gripper_state
         return actions
 
