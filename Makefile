@@ -2,7 +2,7 @@
 export MUJOCO_GL ?= egl
 export HF_HUB_OFFLINE ?= 1
 
-.PHONY: demo test lint bench
+.PHONY: demo test lint bench bench-oxe
 
 .venv/.installed: pyproject.toml scripts/bootstrap.sh
 	./scripts/bootstrap.sh
@@ -18,4 +18,13 @@ lint: .venv/.installed
 
 bench: .venv/.installed
 	.venv/bin/python benchmarks/bench_inference.py
+	.venv/bin/python benchmarks/bench_clip_rt_plus.py
 	.venv/bin/python benchmarks/bench_env.py
+
+# TensorFlow lives only in the benchmark's own environment, for the comparison
+benchmarks/.tf-venv/bin/python:
+	"$$(.venv/bin/python -c 'import sys; print(sys._base_executable)')" -m venv benchmarks/.tf-venv
+	benchmarks/.tf-venv/bin/python -m pip install --quiet tensorflow-cpu tensorflow-datasets
+
+bench-oxe: .venv/.installed benchmarks/.tf-venv/bin/python
+	.venv/bin/python benchmarks/bench_oxe.py

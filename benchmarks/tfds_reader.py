@@ -1,4 +1,4 @@
-"""Read RLDS folders with tensorflow-datasets + TensorFlow; prints steps and seconds as JSON.
+"""Read RLDS folders with tensorflow-datasets + TensorFlow; prints steps and seconds (after episode 1) as JSON.
 
 Runs in the benchmark's own TensorFlow environment (``make bench-oxe`` creates it), never in
 the project's: ``benchmarks/.tf-venv/bin/python benchmarks/tfds_reader.py DIR [DIR ...]``.
@@ -13,9 +13,15 @@ import tensorflow_datasets as tfds
 results = []
 for directory in sys.argv[1:]:
     dataset = tfds.builder_from_directory(directory).as_dataset(split="train", shuffle_files=False)
-    start, steps = time.perf_counter(), 0
+    start, steps, total = None, 0, 0
     for episode in tfds.as_numpy(dataset):
-        for _ in episode["steps"]:  # every feature of every step, images decoded
-            steps += 1
-    results.append({"directory": directory, "steps": steps, "seconds": time.perf_counter() - start})
+        count = sum(1 for _ in episode["steps"])  # every feature of every step, images decoded
+        total += count
+        if start is None:  # steady state: the first episode pays tf.data's graph set-up
+            start = time.perf_counter()
+        else:
+            steps += count
+    results.append(
+        {"directory": directory, "steps": total, "timed_steps": steps, "seconds": time.perf_counter() - start}
+    )
 print(json.dumps(results))

@@ -174,11 +174,11 @@ class EpisodeConverter:
         text = instruction(spec, values)
         rng = random.Random(f"{self.config.seed}:{source.dataset.name}:{episode.tfds_id}")
         state = np.concatenate([select(values, s) for s in spec.state], axis=1) if self.with_state else None
-        images = values[spec.camera_key()]
+        rows = np.flatnonzero(kept)
+        images = source.dataset.decode_images(spec.camera_key(), [values[spec.camera_key()][steps[r]] for r in rows])
         frames = []
-        for row in np.flatnonzero(kept):
+        for row, image in zip(rows, images, strict=True):
             step, primitive = steps[row], type_to_primitive(int(types[row]))
-            image = source.dataset.decode_image(spec.camera_key(), images[step])
             if image.shape[2] == 1:
                 image = np.repeat(image, 3, axis=2)
             frame = {

@@ -5,15 +5,19 @@ lengths), ``features.json`` (the feature tree) and TFRecord shards whose records
 episode each. Decoding follows what ``tfds.builder_from_directory(...).as_dataset()``
 returns, pixel for pixel: JPEG frames go through libjpeg-turbo with the fast integer IDCT
 (TensorFlow's default ``dct_method``), PNG frames are lossless, and float32 "images" are
-4-channel PNGs holding the little-endian float bytes, as TFDS writes them.
+4-channel PNGs holding the little-endian float bytes, as TFDS writes them. The frames of one
+camera are decoded on a thread pool.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import zlib
 from collections.abc import Collection, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 
 import cv2
@@ -192,6 +196,12 @@ class RldsDataset:
             raise ValueError(f"{where}: {spec.key!r} holds {array.size} values, expected shape {shape}")
         return array.reshape(shape)
 
+    def decode_images(self, key: str, frames: list[bytes]) -> list[np.ndarray]:
+        """Decode many frames of one camera on a thread pool (the decoders release the GIL)."""
+        if len(frames) < 2:
+            return [self.decode_image(key, data) for data in frames]
+        return list(_decoder_pool().map(lambda data: self.decode_image(key, data), frames))
+
     def decode_image(self, key: str, data: bytes) -> np.ndarray:
         """Encoded frame -> HWC array exactly as TFDS returns it (dtype from the spec)."""
         spec = self.spec(key)
@@ -210,6 +220,11 @@ class RldsDataset:
         if image.shape[-1] != channels:
             raise ValueError(f"{key}: decoded {image.shape[-1]} channels, features.json declares {channels}")
         return image
+
+
+@cache
+def _decoder_pool() -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=len(os.sched_getaffinity(0)), thread_name_prefix="rlds-decode")
 
 
 def _decode_png(data: bytes) -> np.ndarray:
