@@ -35,7 +35,7 @@ def policies(model: str, device: str) -> tuple[ClipRTPolicy, ClipRTPlusPolicy]:
     return clip_rt.to(device).eval(), plus.to(device).eval()
 
 
-def bench(model: str, dtype: str, steps: int, device: str) -> dict[str, float]:
+def bench(model: str, dtype: str, steps: int, device: str, warmup: int) -> dict[str, float]:
     clip_rt, plus = policies(model, device)
     size = clip_rt.backbone.clip.visual.image_size
     size = size[0] if isinstance(size, tuple) else size
@@ -45,6 +45,7 @@ def bench(model: str, dtype: str, steps: int, device: str) -> dict[str, float]:
         times = interleaved_median_ms(
             {"clip_rt": lambda: clip_rt.select_action(batch), "clip_rt_plus": lambda: plus.predict_action_chunk(batch)},
             steps,
+            warmup,
         )
     chunk = plus.config.chunk_size
     decoder = sum(p.numel() for p in plus.decoder.parameters()) / 1e6
@@ -62,6 +63,7 @@ def main() -> None:
     )
     parser.add_argument("--dtypes", nargs="+", default=["fp32", "bf16"] if cuda else ["fp32"])
     parser.add_argument("--steps", type=int, default=30)
+    parser.add_argument("--warmup", type=int, default=5)
     args = parser.parse_args()
     device = "cuda" if cuda else "cpu"
     name = torch.cuda.get_device_name() if cuda else f"CPU, {torch.get_num_threads()} threads"
@@ -70,7 +72,7 @@ def main() -> None:
           f"{'CLIP-RT act/s':>13s} {'CLIP-RT+ act/s':>14s} {'ratio':>6s}")  # fmt: skip
     for model in args.models:
         for dtype in args.dtypes:
-            r = bench(model, dtype, args.steps, device)
+            r = bench(model, dtype, args.steps, device, args.warmup)
             print(f"{model:24s} {dtype:5s} {r['decoder_m']:9.1f} {r['clip_rt_ms']:10.2f} {r['chunk_ms']:9.2f} "
                   f"{r['clip_rt_hz']:13.1f} {r['plus_hz']:14.1f} {r['plus_hz'] / r['clip_rt_hz']:5.2f}x")  # fmt: skip
 
