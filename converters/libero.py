@@ -34,7 +34,7 @@ from tqdm import tqdm
 from lerobot_clip_rt.supervision import SUPERVISION_FEATURES
 from lerobot_clip_rt.vocabulary import MotionVocabulary
 
-from .writer import DatasetWriter, push_to_hub
+from .writer import DatasetWriter, OutputConfig
 
 CAMERAS = {"observation.images.image": "agentview_rgb", "observation.images.image2": "eye_in_hand_rgb"}
 VOCABULARY_NAME = "clip_rt_vocabulary.json"
@@ -46,7 +46,7 @@ _SCENE_PREFIX = re.compile(r"^[A-Z0-9_]*SCENE\d+_")
 
 
 @dataclass
-class LiberoConvertConfig:
+class LiberoConvertConfig(OutputConfig):
     # LIBERO *_demo.hdf5 files, or folders holding them (one task per file).
     inputs: list[Path] = field(default_factory=list)
     output: Path = Path("outputs/libero")
@@ -59,9 +59,6 @@ class LiberoConvertConfig:
     discretize_k: int | None = None
     seed: int = 0
     robot_type: str = "panda"
-    overwrite: bool = False
-    push_to_hub: bool = False
-    private: bool = False
 
 
 def task_language(path: Path) -> str:
@@ -247,6 +244,5 @@ def convert(config: LiberoConvertConfig) -> dict:
             vocabulary.to_json(writer.staging / "meta" / VOCABULARY_NAME)
     if "l1_to_original" in counts:
         logging.info("k=%d: mean L1 to the original actions %.4f", config.discretize_k, counts["l1_to_original"])
-    if config.push_to_hub:
-        push_to_hub(config.output, config.repo_id, private=config.private)
+    config.publish()
     return counts

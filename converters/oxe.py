@@ -35,7 +35,7 @@ from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, NO_MOTION, label_actions_7d
 
 from .oxe_specs import OxeSpec, instruction, load_specs, parse_selector, select, spec_for, standardize
 from .rlds import RldsDataset
-from .writer import DatasetWriter, push_to_hub
+from .writer import DatasetWriter, OutputConfig
 
 IMAGE_KEY = "observation.images.image"
 OXE_ACTION_KEY = "oxe_action"
@@ -43,7 +43,7 @@ REPORT_NAME = "conversion_report.json"
 
 
 @dataclass
-class OxeConvertConfig:
+class OxeConvertConfig(OutputConfig):
     # TFDS dataset folders, <data_dir>/<name>/<version>; several make one pretraining mixture.
     inputs: list[Path] = field(default_factory=list)
     output: Path = Path("outputs/oxe")
@@ -68,9 +68,6 @@ class OxeConvertConfig:
     work_dir: Path | None = None
     # raise: stop at the first bad record. skip: leave it out and list it in the report.
     on_error: str = "raise"
-    overwrite: bool = False
-    push_to_hub: bool = False
-    private: bool = False
 
     def resolved_work_dir(self) -> Path:
         return self.work_dir or self.output.parent / f".{self.output.name}.work"
@@ -298,8 +295,7 @@ def merge(config: OxeConvertConfig) -> dict:
     if config.output.exists():
         shutil.rmtree(config.output)
     shutil.move(staging, config.output)
-    if config.push_to_hub:
-        push_to_hub(config.output, config.repo_id, private=config.private)
+    config.publish()
     return report
 
 

@@ -27,14 +27,14 @@ from lerobot_clip_rt.teleop.recording import (
 )
 from lerobot_clip_rt.vocabulary import MotionVocabulary, gripper_commands_to_states
 
-from .writer import DatasetWriter, push_to_hub
+from .writer import DatasetWriter, OutputConfig
 
 IMAGE_KEY = "observation.images.image"
 AUGMENTED_KEY = "augmented"
 
 
 @dataclass
-class TeleopConvertConfig:
+class TeleopConvertConfig(OutputConfig):
     # Collection roots (each holding raw/task_<i>/episode_<j>), e.g. teleop demos and STA output.
     inputs: list[Path] = field(default_factory=list)
     output: Path = Path("outputs/dataset")
@@ -45,9 +45,6 @@ class TeleopConvertConfig:
     # Source of steps that do not say (the authors' archives): teleop or augmented.
     default_source: str = "teleop"
     robot_type: str = "ur5_sim"
-    overwrite: bool = False
-    push_to_hub: bool = False
-    private: bool = False
 
 
 def features(image_shape: tuple[int, int, int]) -> dict[str, dict]:
@@ -109,6 +106,5 @@ def convert(config: TeleopConvertConfig) -> dict[str, int]:
                 raise ValueError(f"{directory}: image shape differs from the first episode's {shape}; set --image_size")
             writer.add_episode(_frames(steps, config.image_size), where=str(directory))
         counts = {"episodes": writer.episodes, "frames": writer.frames, "skipped_incomplete": skipped}
-    if config.push_to_hub:
-        push_to_hub(config.output, config.repo_id, private=config.private)
+    config.publish()
     return counts

@@ -9,10 +9,27 @@ from __future__ import annotations
 import logging
 import shutil
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+
+@dataclass
+class OutputConfig:
+    """Where every converter writes, and whether it publishes the result."""
+
+    output: Path = Path("outputs/dataset")
+    repo_id: str = "local/dataset"
+    overwrite: bool = False
+    push_to_hub: bool = False
+    private: bool = False
+
+    def publish(self) -> None:
+        """Upload the finished dataset when ``--push_to_hub=true``."""
+        if self.push_to_hub:
+            push_to_hub(self.output, self.repo_id, private=self.private)
 
 
 class DatasetWriter:
