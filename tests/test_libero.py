@@ -16,8 +16,10 @@ import pytest
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.policies import make_pre_post_processors
 
 from lerobot_clip_rt.converters.libero import VOCABULARY_NAME, LiberoConvertConfig, convert, noop_mask
+from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 from lerobot_clip_rt.policies.clip_rt_plus.configuration_clip_rt_plus import ClipRTPlusConfig
 from lerobot_clip_rt.policies.clip_rt_plus.modeling_clip_rt_plus import ClipRTPlusPolicy
 from lerobot_clip_rt.vocabulary import MotionVocabulary
@@ -136,6 +138,24 @@ def test_discretised_variant_has_language_labels_and_reports_l1(tmp_path):
             np.testing.assert_allclose(frame["action"].numpy(), vocabulary.actions[motion], atol=1e-6)
     assert 0 < errors[16] < errors[8]
     assert "close the gripper" in vocabulary.texts
+    # plain clip_rt trains on it, scoring the saved vocabulary
+    train = tmp_path / "train"
+    run = subprocess.run(
+        [str(BIN / "lerobot-train"), "--policy.type=clip_rt", "--policy.clip_model=clip-rt-tiny",
+         f"--policy.primitives_path={tmp_path / 'k16' / 'meta' / VOCABULARY_NAME}", "--policy.device=cpu",
+         "--policy.push_to_hub=false", "--dataset.repo_id=local/k", f"--dataset.root={tmp_path / 'k16'}",
+         "--dataset.use_imagenet_stats=false", "--steps=2", "--batch_size=4", "--num_workers=0", "--save_freq=2",
+         f"--output_dir={train}"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr[-3000:]
+    saved = train / "checkpoints" / "000002" / "pretrained_model"
+    policy = ClipRTPolicy.from_pretrained(saved).eval()
+    preprocess, _ = make_pre_post_processors(policy.config, pretrained_path=str(saved))
+    frame = frames_of(tmp_path / "k16", "local/k")[0]
+    batch = preprocess({"observation.images.image": frame["observation.images.image"][None], "task": [frame["task"]]})
+    action = policy.select_action(batch)[0].numpy()
+    assert any(np.allclose(action, row, atol=1e-6) for row in vocabulary.actions)
 
 
 @has_fixtures
