@@ -50,8 +50,7 @@ def our_reader(directory: Path) -> tuple[int, int, float]:
     start, steps, total = None, 0, 0
     for shard in dataset.shards:
         for episode in dataset.episodes(shard, list(dataset.features)):
-            for key in images:
-                dataset.decode_images(key, episode.values[key])
+            dataset.decode_images([(key, data) for key in images for data in episode.values[key]])
             total += episode.length
             if start is None:
                 start = time.perf_counter()

@@ -172,7 +172,8 @@ class EpisodeConverter:
         rng = random.Random(f"{self.config.seed}:{source.dataset.name}:{episode.tfds_id}")
         state = np.concatenate([select(values, s) for s in spec.state], axis=1) if self.with_state else None
         rows = np.flatnonzero(kept)
-        images = source.dataset.decode_images(spec.camera_key(), [values[spec.camera_key()][steps[r]] for r in rows])
+        camera = spec.camera_key()
+        images = source.dataset.decode_images([(camera, values[camera][steps[r]]) for r in rows])
         frames = []
         for row, image in zip(rows, images, strict=True):
             step, primitive = steps[row], type_to_primitive(int(types[row]))

@@ -196,11 +196,11 @@ class RldsDataset:
             raise ValueError(f"{where}: {spec.key!r} holds {array.size} values, expected shape {shape}")
         return array.reshape(shape)
 
-    def decode_images(self, key: str, frames: list[bytes]) -> list[np.ndarray]:
-        """Decode many frames of one camera on a thread pool (the decoders release the GIL)."""
+    def decode_images(self, frames: list[tuple[str, bytes]]) -> list[np.ndarray]:
+        """Decode many (key, encoded frame) pairs on a thread pool (the decoders release the GIL)."""
         if len(frames) < 2:
-            return [self.decode_image(key, data) for data in frames]
-        return list(_decoder_pool().map(lambda data: self.decode_image(key, data), frames))
+            return [self.decode_image(key, data) for key, data in frames]
+        return list(_decoder_pool().map(lambda item: self.decode_image(*item), frames))
 
     def decode_image(self, key: str, data: bytes) -> np.ndarray:
         """Encoded frame -> HWC array exactly as TFDS returns it (dtype from the spec)."""
@@ -233,5 +233,5 @@ def _decode_png(data: bytes) -> np.ndarray:
         raise ValueError("corrupt PNG data")
     if image.ndim == 3:
         code = cv2.COLOR_BGRA2RGBA if image.shape[2] == 4 else cv2.COLOR_BGR2RGB
-        image = cv2.cvtColor(image, code)
+        cv2.cvtColor(image, code, dst=image)
     return image
