@@ -124,9 +124,12 @@ def test_discretised_variant_has_language_labels_and_reports_l1(tmp_path):
     errors = {}
     for k in (8, 16):
         output = tmp_path / f"k{k}"
-        counts = convert(LiberoConvertConfig(inputs=[FIXTURES], output=output, discretize_k=k, repo_id="local/k"))
+        size = 64 if k == 8 else None  # --image_size resizes both cameras
+        counts = convert(LiberoConvertConfig(inputs=[FIXTURES], output=output, discretize_k=k, repo_id="local/k",
+                                             image_size=size))  # fmt: skip
         errors[k] = counts["l1_to_original"]
         dataset = frames_of(output, "local/k")
+        assert dataset[0]["observation.images.image2"].shape == (3, size or 128, size or 128)
         vocabulary = MotionVocabulary.from_json(output / "meta" / VOCABULARY_NAME)
         assert len(vocabulary) == counts["vocabulary"]
         actions = np.stack([dataset[i]["action"].numpy() for i in range(len(dataset))])
