@@ -25,7 +25,6 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
 import h5py
 import numpy as np
 from sklearn.cluster import KMeans
@@ -34,7 +33,7 @@ from tqdm import tqdm
 from lerobot_clip_rt.supervision import SUPERVISION_FEATURES
 from lerobot_clip_rt.vocabulary import MotionVocabulary
 
-from .writer import DatasetWriter, OutputConfig
+from .writer import DatasetWriter, OutputConfig, image_feature, resize_square
 
 CAMERAS = {"observation.images.image": "agentview_rgb", "observation.images.image2": "eye_in_hand_rgb"}
 VOCABULARY_NAME = "clip_rt_vocabulary.json"
@@ -177,9 +176,8 @@ def describe(action: np.ndarray, decimals: int = 1) -> str:
 
 
 def features(image_size: int) -> dict[str, dict]:
-    image = {"dtype": "image", "shape": (image_size, image_size, 3), "names": ["height", "width", "channels"]}
     return {
-        **{key: dict(image) for key in CAMERAS},
+        **{key: image_feature((image_size, image_size, 3)) for key in CAMERAS},
         "observation.state": {
             "dtype": "float32",
             "shape": (8,),
@@ -187,13 +185,6 @@ def features(image_size: int) -> dict[str, dict]:
         },
         "action": {"dtype": "float32", "shape": (7,), "names": ["x", "y", "z", "roll", "pitch", "yaw", "gripper"]},
     }
-
-
-def _resize(frame: np.ndarray, size: int) -> np.ndarray:
-    if frame.shape[0] == size:
-        return np.ascontiguousarray(frame)
-    shrinking = frame.shape[0] > size
-    return cv2.resize(frame, (size, size), interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_CUBIC)
 
 
 def convert(config: LiberoConvertConfig) -> dict:
@@ -218,8 +209,9 @@ def convert(config: LiberoConvertConfig) -> dict:
         centres = fit_discretizer(every, config.discretize_k, config.seed)
         for demo in demos:
             demo.actions = discretize(demo.actions, centres)
-        counts["l1_to_original"] = float(np.abs(np.concatenate([d.actions for d in demos]) - every).mean())
-        distinct = np.unique(np.concatenate([d.actions for d in demos]), axis=0)
+        discretized = np.concatenate([d.actions for d in demos])
+        counts["l1_to_original"] = float(np.abs(discretized - every).mean())
+        distinct = np.unique(discretized, axis=0)
         texts = next(t for d in range(1, 6) if len(set(t := [describe(a, d) for a in distinct])) == len(distinct))
         vocabulary = MotionVocabulary(tuple(texts), distinct.astype(np.float32))
         spec.update(SUPERVISION_FEATURES)
@@ -230,7 +222,7 @@ def convert(config: LiberoConvertConfig) -> dict:
             ids = None if vocabulary is None else vocabulary.match_actions(demo.actions, atol=1e-6)
             frames = []
             for t in range(len(demo.actions)):
-                frame = {key: _resize(demo.images[key][t], size) for key in CAMERAS}
+                frame = {key: resize_square(demo.images[key][t], size) for key in CAMERAS}
                 frame["observation.state"] = demo.state[t].astype(np.float32)
                 frame["action"] = demo.actions[t].astype(np.float32)
                 frame["task"] = demo.task

@@ -24,7 +24,6 @@ from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 from datatrove.pipeline.base import PipelineStep
 from lerobot.datasets.aggregate import aggregate_datasets
@@ -35,9 +34,8 @@ from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, NO_MOTION, label_actions_7d
 
 from .oxe_specs import OxeSpec, instruction, load_specs, parse_selector, select, spec_for, standardize
 from .rlds import RldsDataset
-from .writer import DatasetWriter, OutputConfig
+from .writer import IMAGE_KEY, DatasetWriter, OutputConfig, image_feature, resize_square
 
-IMAGE_KEY = "observation.images.image"
 OXE_ACTION_KEY = "oxe_action"
 REPORT_NAME = "conversion_report.json"
 
@@ -108,7 +106,7 @@ def dataset_layout(config: OxeConvertConfig, sources: list[Source]) -> tuple[flo
     robots = {s.spec.robot_type for s in sources}
     robot_type = robots.pop() if len(robots) == 1 else "oxe_mixture"
     size = config.image_size
-    features = {IMAGE_KEY: {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channels"]}}
+    features = {IMAGE_KEY: image_feature((size, size, 3))}
     if len(sources) == 1 and sources[0].spec.state:  # a mixture's states differ in meaning and size
         source = sources[0]
         width = sum(_selector_width(source.dataset, s) for s in source.spec.state)
@@ -138,18 +136,11 @@ def task_units(units: list, rank: int, tasks: int) -> list:
     return units[bounds[rank] : bounds[rank + 1]]
 
 
-def _resize(image: np.ndarray, size: int) -> np.ndarray:
-    if image.shape[:2] == (size, size):
-        return image
-    shrinking = image.shape[0] > size or image.shape[1] > size
-    return cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_CUBIC)
-
-
 class EpisodeConverter:
     """One RLDS episode -> LeRobotDataset frames, with counts for the report."""
 
-    def __init__(self, config: OxeConvertConfig, sources: list[Source], features: dict):
-        self.config, self.sources = config, sources
+    def __init__(self, config: OxeConvertConfig, features: dict):
+        self.config = config
         self.with_state = "observation.state" in features
         self.counts: Counter = Counter()
 
@@ -180,7 +171,7 @@ class EpisodeConverter:
             if image.shape[2] == 1:
                 image = np.repeat(image, 3, axis=2)
             frame = {
-                IMAGE_KEY: _resize(image, self.config.image_size),
+                IMAGE_KEY: resize_square(image, self.config.image_size),
                 "action": LOOKUP_TABLE[primitive].astype(np.float32),
                 OXE_ACTION_KEY: actions[row].astype(np.float32),
                 "supervision": sample_paraphrase(primitive, rng),
@@ -193,11 +184,12 @@ class EpisodeConverter:
         return frames
 
 
-def convert_units(config: OxeConvertConfig, units: list[tuple[int, int]], output: Path, desc: str) -> dict:
+def convert_units(
+    config: OxeConvertConfig, sources: list[Source], units: list[tuple[int, int]], output: Path, desc: str
+) -> dict:
     """Convert the given shards into one dataset at ``output``; returns the report part."""
-    sources = open_sources(config)
     fps, robot_type, features = dataset_layout(config, sources)
-    converter = EpisodeConverter(config, sources, features)
+    converter = EpisodeConverter(config, features)
     skipped: list[str] = []
     total = sum(sources[i].dataset.shard_lengths[j] for i, j in units)
     report = {"episodes": 0, "frames": 0, "skipped": skipped}
@@ -238,8 +230,9 @@ class ConvertShards(PipelineStep):
 
     def run(self, data=None, rank: int = 0, world_size: int = 1):
         work = self.config.resolved_work_dir()
-        units = task_units(work_units(open_sources(self.config)), rank, world_size)
-        report = convert_units(self.config, units, work / "tasks" / f"{rank:05d}", desc=f"task {rank}")
+        sources = open_sources(self.config)
+        units = task_units(work_units(sources), rank, world_size)
+        report = convert_units(self.config, sources, units, work / "tasks" / f"{rank:05d}", desc=f"task {rank}")
         _write_json(work / "reports" / f"{rank:05d}.json", report)
         return data
 

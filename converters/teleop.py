@@ -27,9 +27,8 @@ from lerobot_clip_rt.teleop.recording import (
 )
 from lerobot_clip_rt.vocabulary import MotionVocabulary, gripper_commands_to_states
 
-from .writer import DatasetWriter, OutputConfig
+from .writer import IMAGE_KEY, DatasetWriter, OutputConfig, image_feature
 
-IMAGE_KEY = "observation.images.image"
 AUGMENTED_KEY = "augmented"
 
 
@@ -49,7 +48,7 @@ class TeleopConvertConfig(OutputConfig):
 
 def features(image_shape: tuple[int, int, int]) -> dict[str, dict]:
     return {
-        IMAGE_KEY: {"dtype": "image", "shape": image_shape, "names": ["height", "width", "channels"]},
+        IMAGE_KEY: image_feature(image_shape),
         "observation.state": {"dtype": "float32", "shape": (7,), "names": None},
         "action": {"dtype": "float32", "shape": (8,), "names": None},
         AUGMENTED_KEY: {"dtype": "int64", "shape": (1,), "names": None},

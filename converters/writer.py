@@ -13,7 +13,25 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
+import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+IMAGE_KEY = "observation.images.image"
+"""The camera key of LeRobot's datasets (and of its LIBERO env's main camera)."""
+
+
+def image_feature(shape: tuple[int, int, int]) -> dict:
+    """LeRobotDataset spec of an image column stored as images (no video)."""
+    return {"dtype": "image", "shape": tuple(shape), "names": ["height", "width", "channels"]}
+
+
+def resize_square(image: np.ndarray, size: int) -> np.ndarray:
+    """An HWC frame at size x size (area filter when shrinking, bicubic when growing), contiguous."""
+    if image.shape[:2] == (size, size):
+        return np.ascontiguousarray(image)
+    shrinking = image.shape[0] > size or image.shape[1] > size
+    return cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA if shrinking else cv2.INTER_CUBIC)
 
 
 @dataclass

@@ -36,6 +36,7 @@ from typing import Any
 import draccus
 import numpy as np
 import torch
+from lerobot.configs.policies import PreTrainedConfig
 from lerobot.envs import make_env, make_env_pre_post_processors, preprocess_observation
 from lerobot.envs.configs import EnvConfig
 from lerobot.policies import make_pre_post_processors
@@ -49,7 +50,7 @@ from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 from lerobot_clip_rt.teleop.operator import ScriptedOperator
 from lerobot_clip_rt.teleop.recording import DONE, EpisodeWriter
 from lerobot_clip_rt.teleop.translate import LLMConfig, LLMTranslator, OfflineTranslator, TranslationError
-from lerobot_clip_rt.vocabulary import GRIPPER_KEEP
+from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, MotionVocabulary
 
 PAPER_CANDIDATES = ("move arm back", "move arm forward", "move arm to the right", "move arm to the left")
 
@@ -154,8 +155,13 @@ class LLMGuide:
 class HumanCorrector:
     """A person at the terminal: Enter accepts the policy's choice, text replaces it."""
 
-    def correction(self, env: Any, choice: str, ranked: list[tuple[str, float]]) -> str | None:
-        shown = ", ".join(f"{text} ({score:.2f})" for text, score in ranked[:3])
+    def reset(self, env: Any) -> None:
+        """A person needs no per-episode set-up."""
+
+    def correction(self, env: Any, vocabulary: MotionVocabulary, scores: torch.Tensor) -> str | None:
+        top = scores.argsort(descending=True)[:3]
+        shown = ", ".join(f"{vocabulary.texts[i]} ({float(scores[i]):.2f})" for i in top)
+        choice = vocabulary.texts[int(top[0])]
         text = input(f"CLIP-RT: {choice!r}  [top: {shown}]  Enter = accept, or type a correction> ").strip()
         return text or None
 
@@ -170,7 +176,8 @@ class ScriptedCorrector:
     def reset(self, env: TabletopEnv) -> None:
         self.operator.reset(env)
 
-    def correction(self, env: TabletopEnv, choice_action: np.ndarray) -> str | None:
+    def correction(self, env: TabletopEnv, vocabulary: MotionVocabulary, scores: torch.Tensor) -> str | None:
+        choice_action = vocabulary.actions[int(scores.argmax())]
         text = self.operator.next_supervision(env)
         if text == DONE:
             return None
@@ -227,9 +234,12 @@ class Rollout:
 
     def __init__(self, config: RolloutConfig):
         self.config = config
+        saved_type = PreTrainedConfig.from_pretrained(config.policy_path).type
+        if saved_type != ClipRTPolicy.name:
+            raise ValueError(
+                f"{config.policy_path} is a {saved_type} policy; collaboration needs clip_rt's language actions"
+            )
         self.policy = ClipRTPolicy.from_pretrained(config.policy_path)
-        if not isinstance(self.policy, ClipRTPolicy):
-            raise ValueError(f"{config.policy_path} is not a clip_rt policy (collaboration needs language actions)")
         self.policy.config.device = config.device
         self.policy.to(config.device).eval()
         overrides = {"device_processor": {"device": config.device}}
@@ -269,7 +279,7 @@ class Rollout:
     def episode(self, seed: int, corrector: Any, max_corrections: int | None) -> EpisodeLog:
         observation, _ = self.single_env.reset(seed=seed)
         self.policy.reset()
-        if isinstance(corrector, ScriptedCorrector):
+        if corrector is not None:
             corrector.reset(self.env)
         writer = self._writer(seed) if self.config.record_to else None
         corrections = failures = 0
@@ -292,12 +302,7 @@ class Rollout:
             choice_text = self.policy.vocabulary.texts[choice]
             supervision, action = choice_text, None
             if corrector is not None and (max_corrections is None or corrections < max_corrections):
-                if isinstance(corrector, ScriptedCorrector):
-                    text = corrector.correction(self.env, self.policy.vocabulary.actions[choice])
-                else:
-                    order = scores.argsort(descending=True)
-                    ranked = [(self.policy.vocabulary.texts[i], float(scores[i])) for i in order]
-                    text = corrector.correction(self.env, choice_text, ranked)
+                text = corrector.correction(self.env, self.policy.vocabulary, scores)
                 if text is not None:
                     try:
                         action = self._correction_action(text)

@@ -43,7 +43,9 @@ class ClipBackbonePolicy(PreTrainedPolicy):
     config_class = ClipBackboneConfig  # a base: only its subclasses are registered policies
     name = "clip_backbone"
 
-    def __init__(self, config: ClipBackboneConfig, load_backbone_weights: bool = True, logit_bias_init=None):
+    def __init__(
+        self, config: ClipBackboneConfig, load_backbone_weights: bool = True, logit_bias_init: float | None = None
+    ):
         super().__init__(config)
         config.validate_features()
         self.config = config
