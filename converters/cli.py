@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import logging
 import sys
+from importlib import import_module
 
 import draccus
 
-from . import libero, oxe, teleop
-
+# subcommand -> (module, config class); a module is imported only when its subcommand runs
 CONVERTERS = {
-    "teleop": (teleop.TeleopConvertConfig, teleop.convert),
-    "oxe": (oxe.OxeConvertConfig, oxe.convert),
-    "libero": (libero.LiberoConvertConfig, libero.convert),
+    "teleop": ("teleop", "TeleopConvertConfig"),
+    "oxe": ("oxe", "OxeConvertConfig"),
+    "libero": ("libero", "LiberoConvertConfig"),
 }
 
 
@@ -21,8 +21,9 @@ def main(argv: list[str] | None = None) -> None:
     if not argv or argv[0] not in CONVERTERS:
         print(f"usage: clip-rt-convert {{{','.join(CONVERTERS)}}} [--help] [--option=value ...]", file=sys.stderr)
         raise SystemExit(2)
-    config_class, run = CONVERTERS[argv[0]]
+    module_name, config_name = CONVERTERS[argv[0]]
+    module = import_module(f"{__package__}.{module_name}")
     logging.basicConfig(level=logging.INFO)
-    config = draccus.parse(config_class, args=argv[1:])
-    counts = run(config)
+    config = draccus.parse(getattr(module, config_name), args=argv[1:])
+    counts = module.convert(config)
     print(f"{argv[0]}: " + ", ".join(f"{k}={v}" for k, v in counts.items()) + f" -> {config.output}")

@@ -1,8 +1,24 @@
-"""CLIP-RT for LeRobot: importing the package registers its policies, processor steps and env."""
+"""CLIP-RT for LeRobot.
 
-from lerobot_clip_rt.envs import ClipRTTabletopEnv
-from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipRTConfig
-from lerobot_clip_rt.policies.clip_rt.processor_clip_rt import ClipImageProcessorStep
-from lerobot_clip_rt.policies.clip_rt_plus.configuration_clip_rt_plus import ClipRTPlusConfig
+LeRobot registers this package's policies, processor steps and env by importing the plugin
+module ``lerobot_policy_clip_rt``. The names below load on first use, so the tools that need
+only part of the package (the converters, the translators) start without importing the
+policies, open_clip and MuJoCo.
+"""
 
-__all__ = ["ClipImageProcessorStep", "ClipRTConfig", "ClipRTPlusConfig", "ClipRTTabletopEnv"]
+from importlib import import_module
+
+_EXPORTS = {
+    "ClipImageProcessorStep": "lerobot_clip_rt.policies.clip_rt.processor_clip_rt",
+    "ClipRTConfig": "lerobot_clip_rt.policies.clip_rt.configuration_clip_rt",
+    "ClipRTPlusConfig": "lerobot_clip_rt.policies.clip_rt_plus.configuration_clip_rt_plus",
+    "ClipRTTabletopEnv": "lerobot_clip_rt.envs",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'lerobot_clip_rt' has no attribute {name!r}")

@@ -43,7 +43,7 @@ from lerobot.policies import make_pre_post_processors
 from PIL import Image
 from tqdm import tqdm
 
-import lerobot_clip_rt  # noqa: F401  (registers the policies and the tabletop env)
+import lerobot_policy_clip_rt  # noqa: F401  (registers the policies, their processor steps and the tabletop env)
 from lerobot_clip_rt.envs.configuration_tabletop import ClipRTTabletopEnv
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
