@@ -23,20 +23,24 @@ from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 from lerobot_clip_rt.policies.clip_rt_plus.modeling_clip_rt_plus import ClipRTPlusPolicy
 
 
-def policies(model: str, device: str) -> tuple[ClipRTPolicy, ClipRTPlusPolicy]:
+def policies(model: str, device: str, decoder_layers: int | None) -> tuple[ClipRTPolicy, ClipRTPlusPolicy]:
     common = {
         "clip_model": model, "clip_pretrained": None, "device": device,
         "input_features": {IMAGE_KEY: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 128, 128))},
     }  # fmt: skip
     clip_rt = ClipRTPolicy(ClipRTConfig(**common, output_features={"action": PolicyFeature(FeatureType.ACTION, (7,))}))
     plus = ClipRTPlusPolicy(
-        ClipRTPlusConfig(**common, output_features={"action": PolicyFeature(FeatureType.ACTION, (7,))})
+        ClipRTPlusConfig(
+            **common,
+            output_features={"action": PolicyFeature(FeatureType.ACTION, (7,))},
+            decoder_layers=decoder_layers,
+        )
     )
     return clip_rt.to(device).eval(), plus.to(device).eval()
 
 
-def bench(model: str, dtype: str, steps: int, device: str, warmup: int) -> dict[str, float]:
-    clip_rt, plus = policies(model, device)
+def bench(model: str, dtype: str, steps: int, device: str, warmup: int, decoder_layers: int | None) -> dict[str, float]:
+    clip_rt, plus = policies(model, device, decoder_layers)
     size = clip_rt.backbone.clip.visual.image_size
     size = size[0] if isinstance(size, tuple) else size
     batch = {IMAGE_KEY: torch.randn(1, 3, size, size, device=device), "task": ["put the bowl on the plate"]}
@@ -52,6 +56,7 @@ def bench(model: str, dtype: str, steps: int, device: str, warmup: int) -> dict[
     return {
         "clip_rt_ms": times["clip_rt"], "chunk_ms": times["clip_rt_plus"], "clip_rt_hz": 1000 / times["clip_rt"],
         "plus_hz": 1000 * chunk / times["clip_rt_plus"], "decoder_m": decoder,
+        "decoder_layers": len(plus.decoder.transformer.resblocks),
     }  # fmt: skip
 
 
@@ -64,17 +69,19 @@ def main() -> None:
     parser.add_argument("--dtypes", nargs="+", default=["fp32", "bf16"] if cuda else ["fp32"])
     parser.add_argument("--steps", type=int, default=30)
     parser.add_argument("--warmup", type=int, default=5)
+    parser.add_argument("--decoder-layers", type=int, help="decoder depth (default: the text tower's)")
     args = parser.parse_args()
     device = "cuda" if cuda else "cpu"
     name = torch.cuda.get_device_name() if cuda else f"CPU, {torch.get_num_threads()} threads"
     print(f"device: {name}")
-    print(f"{'model':24s} {'dtype':5s} {'decoder M':>9s} {'CLIP-RT ms':>10s} {'chunk ms':>9s} "
+    print(f"{'model':24s} {'dtype':5s} {'decoder M':>9s} {'layers':>6s} {'CLIP-RT ms':>10s} {'chunk ms':>9s} "
           f"{'CLIP-RT act/s':>13s} {'CLIP-RT+ act/s':>14s} {'ratio':>6s}")  # fmt: skip
     for model in args.models:
         for dtype in args.dtypes:
-            r = bench(model, dtype, args.steps, device, args.warmup)
-            print(f"{model:24s} {dtype:5s} {r['decoder_m']:9.1f} {r['clip_rt_ms']:10.2f} {r['chunk_ms']:9.2f} "
-                  f"{r['clip_rt_hz']:13.1f} {r['plus_hz']:14.1f} {r['plus_hz'] / r['clip_rt_hz']:5.2f}x")  # fmt: skip
+            r = bench(model, dtype, args.steps, device, args.warmup, args.decoder_layers)
+            print(f"{model:24s} {dtype:5s} {r['decoder_m']:9.1f} {r['decoder_layers']:6d} {r['clip_rt_ms']:10.2f} "
+                  f"{r['chunk_ms']:9.2f} {r['clip_rt_hz']:13.1f} {r['plus_hz']:14.1f} "
+                  f"{r['plus_hz'] / r['clip_rt_hz']:5.2f}x")  # fmt: skip
 
 
 if __name__ == "__main__":

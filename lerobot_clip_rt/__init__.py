@@ -9,9 +9,9 @@ policies, open_clip and MuJoCo.
 from importlib import import_module
 
 _EXPORTS = {
-    "ClipImageProcessorStep": "lerobot_clip_rt.policies.clip_rt.processor_clip_rt",
-    "ClipRTConfig": "lerobot_clip_rt.policies.clip_rt.configuration_clip_rt",
-    "ClipRTPlusConfig": "lerobot_clip_rt.policies.clip_rt_plus.configuration_clip_rt_plus",
+    "ClipImageProcessorStep": "lerobot_clip_rt.policies.clip_rt",
+    "ClipRTConfig": "lerobot_clip_rt.policies.clip_rt",
+    "ClipRTPlusConfig": "lerobot_clip_rt.policies.clip_rt_plus",
     "ClipRTTabletopEnv": "lerobot_clip_rt.envs",
 }
 

@@ -45,8 +45,8 @@ class ActionDecoder(nn.Module):
         width: int,
         layers: int,
         heads: int,
+        head_hidden_dim: int,
         quick_gelu: bool = False,
-        head_hidden_dim: int = 1024,
         head_blocks: int = 2,
     ):
         super().__init__()

@@ -27,7 +27,8 @@ class ClipRTPlusConfig(ClipBackboneConfig):
     decoder_width: int | None = None
     decoder_layers: int | None = None
     decoder_heads: int | None = None
-    head_hidden_dim: int = 1024
+    # Width of the MLP-ResNet head; None: the backbone's embedding width (the paper: 1024).
+    head_hidden_dim: int | None = None
 
     scheduler_warmup_steps: int = 1000
 

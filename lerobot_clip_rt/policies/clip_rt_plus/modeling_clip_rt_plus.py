@@ -39,7 +39,7 @@ class ClipRTPlusPolicy(ClipBackbonePolicy):
             layers=config.decoder_layers or layers,
             heads=config.decoder_heads or heads,
             quick_gelu=quick_gelu,
-            head_hidden_dim=config.head_hidden_dim,
+            head_hidden_dim=config.head_hidden_dim or self.backbone.embed_dim,
         )
         self.reset()
 
