@@ -4,10 +4,10 @@ A dataset folder ``<name>/<version>/`` holds ``dataset_info.json`` (splits and s
 lengths), ``features.json`` (the feature tree) and TFRecord shards whose records are one
 episode each. Decoding follows what ``tfds.builder_from_directory(...).as_dataset()``
 returns, pixel for pixel: JPEG frames go through libjpeg-turbo with the fast integer IDCT
-(TensorFlow's default ``dct_method``), PNG frames are lossless (decoded by imagecodecs'
-libpng on zlib-ng, about 2.4x faster than OpenCV's build on 480x640 frames), and float32 "images" are
-4-channel PNGs holding the little-endian float bytes, as TFDS writes them. The frames of one
-camera are decoded on a thread pool.
+(TensorFlow's default ``dct_method``), PNG frames are lossless (imagecodecs' libpng on
+zlib-ng, about 2.4x faster than OpenCV's build on 480x640 frames), and float32 "images" are
+4-channel PNGs holding the little-endian float bytes, as TFDS writes them. An episode's
+frames are decoded on a thread pool.
 """
 
 from __future__ import annotations
