@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import logging
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from itertools import groupby
 from pathlib import Path
 
 import h5py
@@ -78,25 +80,42 @@ def noop_mask(actions: np.ndarray) -> np.ndarray:
     return ~keep
 
 
-def orient(frames: np.ndarray, convention: str, where: str) -> np.ndarray:
+def image_convention(handle: h5py.File, path: Path) -> str:
+    """How the file's frames were recorded: "opengl" (upside down, LIBERO's default) or "opencv"."""
+    convention = handle["data"].attrs.get("macros_image_convention", "opengl")
+    if isinstance(convention, bytes):
+        convention = convention.decode()
+    if convention not in ("opengl", "opencv"):
+        raise ValueError(f"{path}: data: unknown macros_image_convention {convention!r} (expected opengl or opencv)")
+    return convention
+
+
+def orient(frames: np.ndarray, convention: str) -> np.ndarray:
     """Frames as LeRobot's LIBERO env processor hands them to a policy (rotated 180 degrees)."""
     if convention == "opengl":
         return frames[:, ::-1, ::-1]
-    if convention == "opencv":  # already flipped vertically when recorded
-        return frames[:, :, ::-1]
-    raise ValueError(f"{where}: unknown macros_image_convention {convention!r} (expected opengl or opencv)")
+    return frames[:, :, ::-1]  # opencv: already flipped vertically when recorded
 
 
 @dataclass
 class Demo:
-    where: str
+    """One demonstration's steps after no-op filtering; its frames are read only when written."""
+
+    path: Path
+    name: str
     task: str
-    images: dict[str, np.ndarray]
+    keep: np.ndarray
     state: np.ndarray
     actions: np.ndarray
+    frame_size: int
+
+    @property
+    def where(self) -> str:
+        return f"{self.path}: data/{self.name}"
 
 
 def _read(handle: h5py.File, path: Path, name: str, drop_noops: bool) -> Demo:
+    """Validate a demo and read its actions and states (the frames' shapes only)."""
     where = f"{path}: data/{name}"
     group = handle["data"][name]
     required = ["actions", "obs/ee_states", "obs/gripper_states", *(f"obs/{source}" for source in CAMERAS.values())]
@@ -106,21 +125,28 @@ def _read(handle: h5py.File, path: Path, name: str, drop_noops: bool) -> Demo:
     actions = np.asarray(group["actions"], dtype=np.float64)
     obs = group["obs"]
     state = np.concatenate([obs["ee_states"][:], obs["gripper_states"][:]], axis=1)
-    convention = handle["data"].attrs.get("macros_image_convention", "opengl")
-    if isinstance(convention, bytes):
-        convention = convention.decode()
-    images = {key: orient(obs[source][:], convention, where) for key, source in CAMERAS.items()}
     if actions.ndim != 2 or actions.shape[1] != 7:
         raise ValueError(f"{where}/actions: expected shape (T, 7), got {actions.shape}")
     if not np.isfinite(actions).all():
         raise ValueError(f"{where}/actions: NaN or inf at step {int(np.argwhere(~np.isfinite(actions))[0][0])}")
-    lengths = {len(actions), len(state), *(len(v) for v in images.values())}
+    lengths = {len(actions), len(state), *(len(obs[source]) for source in CAMERAS.values())}
     if len(lengths) != 1:
         raise ValueError(f"{where}: actions, states and images have different lengths {sorted(lengths)}")
     keep = ~noop_mask(actions) if drop_noops else np.ones(len(actions), dtype=bool)
     if not keep.any():
         raise ValueError(f"{where}: no step left (empty, or only no-ops)")
-    return Demo(where, task_language(path), {k: v[keep] for k, v in images.items()}, state[keep], actions[keep])
+    frame_size = obs[CAMERAS["observation.images.image"]].shape[1]
+    return Demo(path, name, task_language(path), keep, state[keep], actions[keep], frame_size)
+
+
+def with_frames(demos: list[Demo]) -> Iterator[tuple[Demo, dict[str, np.ndarray]]]:
+    """Each demo with its oriented, no-op-filtered camera frames; each file opened once."""
+    for path, file_demos in groupby(demos, key=lambda demo: demo.path):
+        with h5py.File(path, "r") as handle:
+            convention = image_convention(handle, path)
+            for demo in file_demos:
+                obs = handle["data"][demo.name]["obs"]
+                yield demo, {key: orient(obs[source][:], convention)[demo.keep] for key, source in CAMERAS.items()}
 
 
 def input_files(inputs: list[Path]) -> list[Path]:
@@ -196,10 +222,12 @@ def convert(config: LiberoConvertConfig) -> dict:
     original_steps = 0
     for path in tqdm(files, desc="read LIBERO", unit="file"):
         with h5py.File(path, "r") as handle:
-            for name in demo_names(handle, path):
+            names = demo_names(handle, path)
+            image_convention(handle, path)  # an unknown convention fails before anything is written
+            for name in names:
                 original_steps += len(handle["data"][name]["actions"])
                 demos.append(_read(handle, path, name, config.drop_noops))
-    size = config.image_size or demos[0].images["observation.images.image"].shape[1]
+    size = config.image_size or demos[0].frame_size
     spec = features(size)
     kept = sum(len(d.actions) for d in demos)
     counts: dict = {"files": len(files), "episodes": len(demos), "noops_dropped": original_steps - kept}
@@ -218,11 +246,11 @@ def convert(config: LiberoConvertConfig) -> dict:
         counts["vocabulary"] = len(texts)
     with DatasetWriter(config.output, config.repo_id, config.fps, spec, config.robot_type,
                        overwrite=config.overwrite) as writer:  # fmt: skip
-        for demo in tqdm(demos, desc="write LIBERO", unit="episode"):
+        for demo, images in tqdm(with_frames(demos), total=len(demos), desc="write LIBERO", unit="episode"):
             ids = None if vocabulary is None else vocabulary.match_actions(demo.actions, atol=1e-6)
             frames = []
             for t in range(len(demo.actions)):
-                frame = {key: resize_square(demo.images[key][t], size) for key in CAMERAS}
+                frame = {key: resize_square(images[key][t], size) for key in CAMERAS}
                 frame["observation.state"] = demo.state[t].astype(np.float32)
                 frame["action"] = demo.actions[t].astype(np.float32)
                 frame["task"] = demo.task
