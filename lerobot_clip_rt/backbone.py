@@ -155,5 +155,11 @@ class ClipBackbone(nn.Module):
 
     @staticmethod
     def context(image_embedding: Tensor, instruction_embedding: Tensor) -> Tensor:
-        """c = f(v) + g(l), L2-normalised (equation 2 of the paper, and the authors' later release)."""
-        return F.normalize(image_embedding + instruction_embedding, dim=-1)
+        """c = f(v) + g(l) with both terms L2-normalised first, and the sum L2-normalised.
+
+        Equation 2 of the paper adds the two embeddings. Normalising each term first (as the
+        authors' first release did) gives the image and the instruction equal weight whatever
+        their scales: a tower trained from scratch starts with image embeddings 25x shorter than
+        the instruction's, so a raw sum would hide the image from the loss.
+        """
+        return F.normalize(F.normalize(image_embedding, dim=-1) + F.normalize(instruction_embedding, dim=-1), dim=-1)

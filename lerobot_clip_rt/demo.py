@@ -37,7 +37,7 @@ from tqdm import tqdm
 
 from lerobot_clip_rt.augmentation import AugmentConfig, augment_demos
 from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
-from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
 from lerobot_clip_rt.teleop.cli import TeleopConfig, collect
 from lerobot_clip_rt.teleop.recording import episode_directories
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
@@ -248,14 +248,9 @@ def _random_baseline(task: str, folder: Path, config: DemoConfig) -> None:
     size = config.image_size
     env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors)
     rng = random.Random(config.seed)
-    successes = 0
-    for episode in range(config.eval_episodes):
-        env.reset(seed=config.seed + 1000 + episode)
-        for _ in range(env._max_episode_steps):
-            _, _, terminated, _, _ = env.step(LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))])
-            if terminated:
-                successes += 1
-                break
+    successes = count_successes(
+        env, lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))], config.eval_episodes, config.seed + 1000
+    )
     env.close()
     (folder / "success.txt").write_text(f"{100.0 * successes / config.eval_episodes}\n")
 

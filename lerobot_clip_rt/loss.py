@@ -14,9 +14,13 @@ MAX_LOGIT_SCALE = math.log(100.0)
 """The learnable log-scale is clamped to [0, ln 100], as in CLIP and the authors' code."""
 
 
-def pairwise_labels(motion_keys: Tensor) -> Tensor:
-    """y_ij = 1 when samples i and j share the same low-level action (the diagonal included)."""
-    return (motion_keys[:, None] == motion_keys[None, :]).float()
+def pairwise_labels(motion_keys: Tensor, column_keys: Tensor | None = None) -> Tensor:
+    """y_ij = 1 when row i and column j share the same low-level action (the diagonal included).
+
+    Columns are the rows' own supervisions unless ``column_keys`` names other columns.
+    """
+    columns = motion_keys if column_keys is None else column_keys
+    return (motion_keys[:, None] == columns[None, :]).float()
 
 
 def pairwise_logits(
@@ -33,30 +37,41 @@ def contrastive_imitation_loss(
     motion_keys: Tensor,
     logit_scale: Tensor,
     logit_bias: Tensor | None = None,
+    primitives: Tensor | None = None,
 ) -> Tensor:
-    """Sigmoid binary cross-entropy over all M x M (context, supervision) pairs, mean-reduced.
+    """Sigmoid binary cross-entropy over all (context, supervision) pairs, mean-reduced.
 
     ``context`` and ``supervision`` are L2-normalised (M, D) embeddings; ``motion_keys`` (M,)
     identifies each sample's low-level action, so interchangeable phrasings ("move upwards",
     "raise the arm") of one action count as positives of each other. The cosine similarity is
     scaled by ``exp(logit_scale)`` (plus an optional bias) before the sigmoid; the paper's
     equation leaves the scale out, the authors' code has it.
+
+    ``primitives`` (P, D), the embeddings of the texts scored at inference with keys 0..P-1,
+    adds P columns to the M x M matrix of equation (3): every context is then also pushed
+    towards its own primitive and away from every other one, not only from the few the batch
+    happens to hold. Free-form keys must not fall in 0..P-1 (see ``motion_keys_from``).
     """
-    logits = pairwise_logits(context, supervision, logit_scale, logit_bias)
-    return F.binary_cross_entropy_with_logits(logits, pairwise_labels(motion_keys))
+    columns, column_keys = supervision, motion_keys
+    if primitives is not None:
+        columns = torch.cat([supervision, primitives])
+        column_keys = torch.cat([motion_keys, torch.arange(len(primitives), device=motion_keys.device)])
+    logits = pairwise_logits(context, columns, logit_scale, logit_bias)
+    return F.binary_cross_entropy_with_logits(logits, pairwise_labels(motion_keys, column_keys))
 
 
-def motion_keys_from(motion_ids: Tensor, actions: Tensor) -> Tensor:
+def motion_keys_from(motion_ids: Tensor, actions: Tensor, num_primitives: int = 0) -> Tensor:
     """One key per low-level action: the primitive id where known, else one per distinct action.
 
     Actions that match no primitive (free-form teleop commands) are grouped by exact equality,
-    which is the paper's rule ``a_i = a_j``; their keys never collide with primitive ids.
+    which is the paper's rule ``a_i = a_j``; their keys never collide with primitive ids (those
+    in the batch, and 0..num_primitives-1).
     """
     keys = motion_ids.clone()
     unknown = motion_ids < 0
     if unknown.any():
         _, inverse = torch.unique(actions[unknown], dim=0, return_inverse=True)
-        keys[unknown] = int(motion_ids.max().clamp(min=0)) + 1 + inverse
+        keys[unknown] = max(int(motion_ids.max()) + 1, num_primitives) + inverse
     return keys
 
 

@@ -10,6 +10,7 @@ home pose as a rotation vector (3) and the gripper state (1 open, 0 closed).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -139,3 +140,21 @@ class TabletopEnv(gym.Env):
             "reached_error": reached_error,
             "grasped": self.robot.attached or "",
         }
+
+
+def count_successes(
+    env: TabletopEnv, act: Callable[[dict[str, Any], str], np.ndarray], episodes: int, first_seed: int
+) -> int:
+    """Episodes that ``act(observation, instruction) -> 8D action`` solves, on seeds ``first_seed + i``.
+
+    Each episode runs until success or the env's step budget, as ``lerobot-eval`` does.
+    """
+    successes = 0
+    for episode in range(episodes):
+        observation, _ = env.reset(seed=first_seed + episode)
+        for _ in range(env._max_episode_steps):
+            observation, _, terminated, _, _ = env.step(act(observation, env.task_description))
+            if terminated:
+                successes += 1
+                break
+    return successes

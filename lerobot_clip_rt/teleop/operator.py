@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import random
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -19,7 +19,14 @@ from lerobot_clip_rt.envs.robot import DIE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import KIND_OF, REST_HEIGHT
 from lerobot_clip_rt.teleop.recording import DONE
-from lerobot_clip_rt.vocabulary import CLOSE_PRIMITIVE, OPEN_PRIMITIVE, POSITION_STEPS_M, sample_paraphrase
+from lerobot_clip_rt.teleop.translate import OfflineTranslator
+from lerobot_clip_rt.vocabulary import (
+    CLOSE_PRIMITIVE,
+    OPEN_PRIMITIVE,
+    POSITION_STEPS_M,
+    MotionVocabulary,
+    sample_paraphrase,
+)
 
 TOLERANCE_M = 0.006
 SAFE_HEIGHT = 0.15
@@ -166,3 +173,48 @@ class ScriptedOperator:
             granularity = min(3, max(0, min(wrong, granularity) if axis == 2 and error[axis] < 0 else wrong))
         offset = 4 + granularity if error[axis] > 0 else 3 - granularity
         return sample_paraphrase(axis * 8 + offset, self.rng)
+
+
+@dataclass
+class ScriptedFrames:
+    """In-memory scripted demos: per frame the image before the step, instruction, words, primitive."""
+
+    images: list[np.ndarray] = field(default_factory=list)
+    instructions: list[str] = field(default_factory=list)
+    supervisions: list[str] = field(default_factory=list)
+    motion_ids: list[int] = field(default_factory=list)
+    demos: list[int] = field(default_factory=list)
+    """Index of the demo each frame belongs to (demos are collected in seed order)."""
+
+    def first(self, demos: int) -> ScriptedFrames:
+        """The frames of the first ``demos`` demos."""
+        count = sum(1 for demo in self.demos if demo < demos)
+        return ScriptedFrames(*(getattr(self, name)[:count] for name in self.__dataclass_fields__))
+
+
+def scripted_frames(env: TabletopEnv, demos: int, first_seed: int) -> ScriptedFrames:
+    """The scripted operator's demos on seeds ``first_seed + i``, without writing anything.
+
+    Each frame's primitive is that of the executed step (after workspace clipping); for
+    studies and tests that need frames in memory rather than a recorded dataset.
+    """
+    translator, vocabulary, frames = OfflineTranslator(), MotionVocabulary.default(), ScriptedFrames()
+    for demo in range(demos):
+        env.reset(seed=first_seed + demo)
+        operator = ScriptedOperator(random.Random(first_seed + demo))
+        operator.reset(env)
+        image = env.camera_image()
+        for _ in range(env._max_episode_steps):
+            text = operator.next_supervision(env)
+            if text == DONE:
+                break
+            observation, _, terminated, _, info = env.step(translator.translate(text).action)
+            frames.images.append(image)
+            frames.instructions.append(env.task_description)
+            frames.supervisions.append(text)
+            frames.motion_ids.append(int(vocabulary.match_actions(info["executed_action"][None])[0]))
+            frames.demos.append(demo)
+            image = observation["pixels"]["image"]
+            if terminated:
+                break
+    return frames

@@ -120,6 +120,10 @@ class ClipRTConfig(ClipBackboneConfig):
     # How primitives are written: "language" (CLIP-RT) or "tokens", one rare BPE token per
     # primitive with the language supervision ignored (the paper's CLIP-RT-Action ablation).
     action_representation: str = "language"
+    # Also contrast every frame with all primitives scored at inference (keys 0..P-1), not only
+    # with the batch's supervisions. False is equation (3) as printed; see the README's
+    # "What makes CIL learn" for why the default adds them.
+    contrast_primitives: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()

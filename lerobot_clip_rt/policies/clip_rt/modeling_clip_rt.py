@@ -173,17 +173,21 @@ class ClipRTPolicy(ClipBackbonePolicy):
     def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
         texts, motion_ids = self.supervision_targets(batch)
         context = self.backbone.context(*self.embed(batch, for_loss=True))
-        supervision = F.normalize(self.backbone.encode_text(texts), dim=-1)
+        scored = list(self.scored_texts) if self.config.contrast_primitives else []
+        embeddings = F.normalize(self.backbone.encode_text(texts + scored), dim=-1)  # one text-tower pass
+        supervision, primitives = embeddings[: len(texts)], (embeddings[len(texts) :] if scored else None)
         context, supervision, motion_ids, actions = gather_batches(context, supervision, motion_ids, batch[ACTION])
-        keys = motion_keys_from(motion_ids, actions)
+        keys = motion_keys_from(motion_ids, actions, num_primitives=len(self.scored_texts))
         loss = contrastive_imitation_loss(
-            context, supervision, keys, self.backbone.logit_scale, self.backbone.logit_bias
+            context, supervision, keys, self.backbone.logit_scale, self.backbone.logit_bias, primitives
         )
         with torch.no_grad():
             best = (context @ supervision.T).argmax(dim=1)
             accuracy = (keys[best] == keys).float().mean().item()
-        # contrastive_batch: samples the loss compares (all processes' under accelerate launch)
         metrics = {"retrieval_accuracy": accuracy, "logit_scale": self.backbone.logit_scale.exp().item()}
+        if primitives is not None:  # what inference does: the best of all primitives
+            metrics["primitive_accuracy"] = ((context @ primitives.T).argmax(dim=1) == keys).float().mean().item()
+        # contrastive_batch: samples the loss compares (all processes' under accelerate launch)
         return loss, metrics | {"contrastive_batch": float(len(keys))}
 
     # ------------------------------------------------------------------------------ inference
