@@ -44,6 +44,9 @@ from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 METHODS = ("clip_rt", "passive", "action", "zero")
+EVAL_SEED = 1_000_000
+"""Evaluation episodes use seeds from EVAL_SEED + seed: scripted teleop draws its scenes from
+seeds below 100,000 x (seed + 1), so no evaluated scene was ever a training scene."""
 
 
 @dataclass
@@ -53,8 +56,8 @@ class DemoConfig:
     # Extra objects besides those a task needs. CLIP-RT's fusion is additive (see the README),
     # so the demo's default scenes hold only the task's own objects; None: the env's default.
     distractors: int | None = 0
-    demos_per_task: int = 10
-    sta_per_demo: int = 3
+    demos_per_task: int = 100
+    sta_per_demo: int = 1
     # Methods trained and evaluated on the same data and budget (see the module docstring).
     methods: list[str] = field(default_factory=lambda: ["clip_rt"])
     # Extra CLIP-RT runs with only this many demos per task (and their STA), e.g. [1, 5].
@@ -63,7 +66,7 @@ class DemoConfig:
     single_task: bool = False
     train_config: Path = CONFIGS / "demo_tabletop.json"
     steps: int | None = None
-    eval_episodes: int = 10
+    eval_episodes: int = 20
     image_size: int = 96
     seed: int = 0
     redo: bool = False
@@ -232,7 +235,7 @@ def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, con
             _bin("lerobot-eval"), *policy, "--policy.device=cpu", "--env.type=clip_rt_tabletop", f"--env.task={task}",
             f"--env.observation_width={config.image_size}", f"--env.observation_height={config.image_size}",
             *([f"--env.distractors={config.distractors}"] if config.distractors is not None else []),
-            f"--eval.n_episodes={config.eval_episodes}", "--eval.batch_size=1", f"--seed={config.seed + 1000}",
+            f"--eval.n_episodes={config.eval_episodes}", "--eval.batch_size=1", f"--seed={EVAL_SEED + config.seed}",
             f"--output_dir={folder / 'run'}",
         ]  # fmt: skip
         _stream(command, folder / "eval.log", None, f"eval {name} on {task}")
@@ -249,7 +252,7 @@ def _random_baseline(task: str, folder: Path, config: DemoConfig) -> None:
     env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors)
     rng = random.Random(config.seed)
     successes = count_successes(
-        env, lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))], config.eval_episodes, config.seed + 1000
+        env, lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))], config.eval_episodes, EVAL_SEED + config.seed
     )
     env.close()
     (folder / "success.txt").write_text(f"{100.0 * successes / config.eval_episodes}\n")

@@ -182,7 +182,7 @@ def test_bad_hdf5_names_file_demo_and_field_and_writes_nothing(tmp_path, damage)
 def _tiny_plus(**overrides) -> ClipRTPlusPolicy:
     config = ClipRTPlusConfig(
         clip_model="clip-rt-tiny", device="cpu",
-        input_features={"observation.images.image": PolicyFeature(FeatureType.VISUAL, (3, 96, 96))},
+        input_features={"observation.images.image": PolicyFeature(FeatureType.VISUAL, (3, 64, 64))},
         output_features={"action": PolicyFeature(FeatureType.ACTION, (7,))}, **overrides,
     )  # fmt: skip
     return ClipRTPlusPolicy(config).eval()
@@ -193,7 +193,7 @@ def test_clip_rt_plus_decodes_a_chunk_in_one_pass_and_serves_it_from_a_queue():
     assert len(policy.decoder.transformer.resblocks) == 3 and policy.decoder.transformer.width == 128  # = text tower
     calls = []
     policy.decoder.register_forward_hook(lambda *_: calls.append(1))
-    batch = {"observation.images.image": torch.rand(2, 3, 96, 96), "task": ["pick the bowl", "open the drawer"]}
+    batch = {"observation.images.image": torch.rand(2, 3, 64, 64), "task": ["pick the bowl", "open the drawer"]}
     chunk = policy.predict_action_chunk(batch)
     assert chunk.shape == (2, 8, 7) and len(calls) == 1
     calls.clear()
@@ -208,7 +208,7 @@ def test_clip_rt_plus_decodes_a_chunk_in_one_pass_and_serves_it_from_a_queue():
 def test_clip_rt_plus_l1_loss_ignores_steps_past_the_episode_end():
     policy = _tiny_plus().train()
     torch.manual_seed(0)
-    batch = {"observation.images.image": torch.rand(2, 3, 96, 96), "task": ["a", "b"], "action": torch.rand(2, 8, 7)}
+    batch = {"observation.images.image": torch.rand(2, 3, 64, 64), "task": ["a", "b"], "action": torch.rand(2, 8, 7)}
     batch["action_is_pad"] = torch.zeros(2, 8, dtype=torch.bool)
     batch["action_is_pad"][1, 5:] = True
     policy._train_crop = torch.nn.Identity()  # deterministic images: compare with the prediction below

@@ -41,6 +41,26 @@ def test_pairwise_labels_and_keys_for_free_form_actions():
     assert keys[0] == keys[2] and len({int(k) for k in keys}) == 3 and 6 not in (keys[0], keys[3])
 
 
+def test_primitive_columns_score_every_frame_against_the_whole_vocabulary():
+    context = torch.tensor([[1.0, 0.0], [0.0, 1.0]])
+    supervision = torch.tensor([[1.0, 0.0], [0.0, 1.0]])
+    primitives = torch.tensor([[0.0, 1.0], [1.0, 0.0], [-1.0, 0.0]])  # primitive ids 0, 1, 2
+    keys = torch.tensor([1, 0])  # frame 0 did primitive 1, frame 1 primitive 0
+    # Columns: the 2 supervisions (keys 1, 0), then the 3 primitives (keys 0, 1, 2); scale 1.
+    # Row 0 cos [1, 0, 0, 1, -1], labels [1, 0, 0, 1, 0]; row 1 cos [0, 1, 1, 0, 0], labels [0, 1, 1, 0, 0].
+    expected = (2 * _softplus(-1) + 2 * _softplus(0) + _softplus(-1)) / 10  # row 0
+    expected += (2 * _softplus(-1) + 3 * _softplus(0)) / 10  # row 1
+    loss = contrastive_imitation_loss(context, supervision, keys, torch.tensor(0.0), primitives=primitives)
+    assert math.isclose(loss.item(), expected, rel_tol=1e-6)
+    in_batch_only = contrastive_imitation_loss(context, supervision, keys, torch.tensor(0.0))
+    assert not math.isclose(loss.item(), in_batch_only.item(), rel_tol=1e-3)
+
+
+def test_free_form_keys_never_name_a_primitive_column():
+    keys = motion_keys_from(torch.tensor([-1, 3]), torch.tensor([[0.03, 0.0], [0.1, 0.0]]), num_primitives=58)
+    assert keys[1] == 3 and keys[0] >= 58
+
+
 def test_logit_scale_is_clamped_to_ln_100():
     context = supervision = torch.eye(2)
     keys = torch.tensor([0, 1])
@@ -51,7 +71,7 @@ def test_logit_scale_is_clamped_to_ln_100():
 
 def test_gradients_reach_both_towers():
     backbone = ClipBackbone("clip-rt-tiny", None, DEFAULT_INSTRUCTION_PROMPT)
-    images = torch.randn(4, 3, 96, 96)
+    images = torch.randn(4, 3, 64, 64)
     context = backbone.context(backbone.encode_image(images), backbone.encode_instructions(["pick the cup"] * 4))
     supervision = torch.nn.functional.normalize(
         backbone.encode_text(["move left", "raise the arm", "move left", "lower arm"]), dim=-1

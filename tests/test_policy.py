@@ -44,7 +44,7 @@ def test_processor_applies_open_clip_preprocessing(trained):
     dataset, _, preprocessor, _ = trained
     batch = _batch(dataset, [0, 1], preprocessor)
     image = batch[IMAGE_KEY]
-    assert image.shape == (2, 3, 96, 96)
+    assert image.shape == (2, 3, 64, 64)
     # CLIP mean/std, not ImageNet's: recover the raw pixel mean through CLIP's statistics.
     raw = dataset[0][IMAGE_KEY]
     mean = torch.tensor(open_clip.OPENAI_DATASET_MEAN).view(3, 1, 1)
