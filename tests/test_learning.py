@@ -16,7 +16,7 @@ from lerobot_clip_rt.teleop.operator import scripted_frames
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
 IMAGE_KEY = "observation.images.image"
-DEMOS, STEPS, EPISODES = 40, 300, 20
+DEMOS, STEPS, EPISODES = 60, 450, 20
 TRAIN_SEED, EVAL_SEED = 1000, 90_000
 
 

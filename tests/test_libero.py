@@ -190,7 +190,7 @@ def _tiny_plus(**overrides) -> ClipRTPlusPolicy:
 
 def test_clip_rt_plus_decodes_a_chunk_in_one_pass_and_serves_it_from_a_queue():
     policy = _tiny_plus(n_action_steps=4)
-    assert len(policy.decoder.transformer.resblocks) == 3 and policy.decoder.transformer.width == 128  # = text tower
+    assert len(policy.decoder.transformer.resblocks) == 2 and policy.decoder.transformer.width == 64  # = text tower
     calls = []
     policy.decoder.register_forward_hook(lambda *_: calls.append(1))
     batch = {"observation.images.image": torch.rand(2, 3, 64, 64), "task": ["pick the bowl", "open the drawer"]}

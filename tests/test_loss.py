@@ -44,7 +44,7 @@ def test_pairwise_labels_and_keys_for_free_form_actions():
 def test_primitive_columns_score_every_frame_against_the_whole_vocabulary():
     context = torch.tensor([[1.0, 0.0], [0.0, 1.0]])
     supervision = torch.tensor([[1.0, 0.0], [0.0, 1.0]])
-    primitives = torch.tensor([[0.0, 1.0], [1.0, 0.0], [-1.0, 0.0]])  # primitive ids 0, 1, 2
+    primitives = torch.tensor([[0.0, 1.0], [1.0, 0.0], [-1.0, 0.0]], requires_grad=True)  # ids 0, 1, 2
     keys = torch.tensor([1, 0])  # frame 0 did primitive 1, frame 1 primitive 0
     # Columns: the 2 supervisions (keys 1, 0), then the 3 primitives (keys 0, 1, 2); scale 1.
     # Row 0 cos [1, 0, 0, 1, -1], labels [1, 0, 0, 1, 0]; row 1 cos [0, 1, 1, 0, 0], labels [0, 1, 1, 0, 0].
@@ -52,8 +52,8 @@ def test_primitive_columns_score_every_frame_against_the_whole_vocabulary():
     expected += (2 * _softplus(-1) + 3 * _softplus(0)) / 10  # row 1
     loss = contrastive_imitation_loss(context, supervision, keys, torch.tensor(0.0), primitives=primitives)
     assert math.isclose(loss.item(), expected, rel_tol=1e-6)
-    in_batch_only = contrastive_imitation_loss(context, supervision, keys, torch.tensor(0.0))
-    assert not math.isclose(loss.item(), in_batch_only.item(), rel_tol=1e-3)
+    loss.backward()
+    assert primitives.grad.abs().sum() > 0  # the primitive texts are trained too
 
 
 def test_free_form_keys_never_name_a_primitive_column():
