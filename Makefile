@@ -2,7 +2,7 @@
 export MUJOCO_GL ?= egl
 export HF_HUB_OFFLINE ?= 1
 
-.PHONY: demo test lint bench bench-oxe
+.PHONY: demo test lint bench bench-learning bench-oxe
 
 .venv/.installed: pyproject.toml scripts/bootstrap.sh
 	./scripts/bootstrap.sh
@@ -20,6 +20,10 @@ bench: .venv/.installed
 	.venv/bin/python benchmarks/bench_inference.py
 	.venv/bin/python benchmarks/bench_clip_rt_plus.py
 	.venv/bin/python benchmarks/bench_env.py
+
+# CIL against a cross-entropy classifier on the same tower (about 25 minutes on 2 cores)
+bench-learning: .venv/.installed
+	.venv/bin/python benchmarks/bench_learning.py
 
 # TensorFlow lives only in the benchmark's own environment, for the comparison
 benchmarks/.tf-venv/bin/python:

@@ -15,7 +15,7 @@ executed. Both models are rolled out (argmax primitive -> lookup action) on ``--
 scenes whose seeds no demo used; the table reports successes as k/n.
 
 Run: ``.venv/bin/python benchmarks/bench_learning.py [--tasks point pick] [--demos 10 30 100]``
-(about 4 minutes per cell on 2 CPU cores at the default 800 steps).
+(about 4 minutes per task and demo count on 2 CPU cores at the default 800 steps, 25 minutes in all).
 """
 
 from __future__ import annotations
