@@ -19,6 +19,7 @@ from lerobot_clip_rt.envs.robot import DIE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import KIND_OF, REST_HEIGHT
 from lerobot_clip_rt.teleop.recording import DONE
+from lerobot_clip_rt.teleop.session import run_episode
 from lerobot_clip_rt.teleop.translate import OfflineTranslator
 from lerobot_clip_rt.vocabulary import (
     CLOSE_PRIMITIVE,
@@ -192,29 +193,36 @@ class ScriptedFrames:
         return ScriptedFrames(*(getattr(self, name)[:count] for name in self.__dataclass_fields__))
 
 
+@dataclass
+class _FrameRecorder:
+    """A ``StepRecorder`` that appends each executed step of one demo to ``frames``."""
+
+    frames: ScriptedFrames
+    demo: int
+    vocabulary: MotionVocabulary
+
+    def write_step(self, *, image: np.ndarray, instruction: str, supervision: str, action: np.ndarray,
+                   **_: object) -> None:  # fmt: skip
+        self.frames.images.append(image)
+        self.frames.instructions.append(instruction)
+        self.frames.supervisions.append(supervision)
+        self.frames.motion_ids.append(int(self.vocabulary.match_actions(action[None])[0]))
+        self.frames.demos.append(self.demo)
+
+
 def scripted_frames(env: TabletopEnv, demos: int, first_seed: int) -> ScriptedFrames:
     """The scripted operator's demos on seeds ``first_seed + i``, without writing anything.
 
-    Each frame's primitive is that of the executed step (after workspace clipping); for
-    studies and tests that need frames in memory rather than a recorded dataset.
+    The episodes run through ``run_episode`` as in ``clip-rt-teleop``; each frame's primitive is
+    that of the executed step (after workspace clipping). For studies and tests that need
+    frames in memory rather than a recorded dataset.
     """
     translator, vocabulary, frames = OfflineTranslator(), MotionVocabulary.default(), ScriptedFrames()
     for demo in range(demos):
         env.reset(seed=first_seed + demo)
         operator = ScriptedOperator(random.Random(first_seed + demo))
         operator.reset(env)
-        image = env.camera_image()
-        for _ in range(env._max_episode_steps):
-            text = operator.next_supervision(env)
-            if text == DONE:
-                break
-            observation, _, terminated, _, info = env.step(translator.translate(text).action)
-            frames.images.append(image)
-            frames.instructions.append(env.task_description)
-            frames.supervisions.append(text)
-            frames.motion_ids.append(int(vocabulary.match_actions(info["executed_action"][None])[0]))
-            frames.demos.append(demo)
-            image = observation["pixels"]["image"]
-            if terminated:
-                break
+        recorder = _FrameRecorder(frames, demo, vocabulary)
+        run_episode(env, lambda _, operator=operator: operator.next_supervision(env), translator, recorder,
+                    operator.feedback, env._max_episode_steps)  # fmt: skip
     return frames

@@ -9,12 +9,19 @@ from typing import Protocol
 import numpy as np
 
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
-from lerobot_clip_rt.teleop.recording import DONE, EpisodeWriter
+from lerobot_clip_rt.teleop.recording import DONE
 from lerobot_clip_rt.teleop.translate import Translation, TranslationError
 
 
 class Translator(Protocol):
     def translate(self, text: str) -> Translation: ...
+
+
+class StepRecorder(Protocol):
+    """Where executed steps go: an ``EpisodeWriter`` on disk, or frames kept in memory."""
+
+    def write_step(self, *, image: np.ndarray, instruction: str, supervision: str, action: np.ndarray,
+                   **poses_and_source: object) -> object: ...  # fmt: skip
 
 
 @dataclass
@@ -29,7 +36,7 @@ def step_and_record(
     env: TabletopEnv,
     action: np.ndarray,
     image: np.ndarray,
-    writer: EpisodeWriter,
+    writer: StepRecorder,
     supervision: str | None,
     source: str = "teleop",
 ) -> tuple[dict, bool, bool, dict]:
@@ -59,7 +66,7 @@ def run_episode(
     env: TabletopEnv,
     say: Callable[[np.ndarray], str],
     translator: Translator,
-    writer: EpisodeWriter,
+    writer: StepRecorder,
     tell: Callable[[str], None],
     max_utterances: int,
 ) -> EpisodeOutcome:

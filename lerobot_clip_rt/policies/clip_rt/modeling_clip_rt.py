@@ -184,9 +184,9 @@ class ClipRTPolicy(ClipBackbonePolicy):
         with torch.no_grad():
             best = (context @ supervision.T).argmax(dim=1)
             accuracy = (keys[best] == keys).float().mean().item()
-        metrics = {"retrieval_accuracy": accuracy, "logit_scale": self.backbone.logit_scale.exp().item()}
-        if primitives is not None:  # what inference does: the best of all primitives
-            metrics["primitive_accuracy"] = ((context @ primitives.T).argmax(dim=1) == keys).float().mean().item()
+            metrics = {"retrieval_accuracy": accuracy, "logit_scale": self.backbone.logit_scale.exp().item()}
+            if primitives is not None:  # what inference does: the best of all primitives
+                metrics["primitive_accuracy"] = ((context @ primitives.T).argmax(dim=1) == keys).float().mean().item()
         # contrastive_batch: samples the loss compares (all processes' under accelerate launch)
         return loss, metrics | {"contrastive_batch": float(len(keys))}
 
