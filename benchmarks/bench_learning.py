@@ -56,6 +56,7 @@ def make_policy(model: str, size: int, steps: int, seed: int) -> ClipRTPolicy:
         input_features={IMAGE_KEY: PolicyFeature(type=FeatureType.VISUAL, shape=(3, size, size))},
         output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(8,))},
         optimizer_lr=1e-3, scheduler_warmup_steps=50, scheduler_decay_steps=steps, scheduler_decay_lr=1e-4,
+        freeze_token_embedding=True,  # as configs/demo_tabletop.json
     )  # fmt: skip
     return ClipRTPolicy(config)
 

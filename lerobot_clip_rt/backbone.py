@@ -77,9 +77,9 @@ class ClipBackbone(nn.Module):
         logit_bias_init: float | None = None,
     ):
         super().__init__()
-        self.clip = open_clip.create_model(
-            model_name, pretrained=pretrained if load_weights else None, init_logit_bias=logit_bias_init
-        )
+        # Only an explicit bias overrides the model config's (clip-rt-tiny's JSON sets one).
+        bias = {} if logit_bias_init is None else {"init_logit_bias": logit_bias_init}
+        self.clip = open_clip.create_model(model_name, pretrained=pretrained if load_weights else None, **bias)
         if logit_bias_init is not None:  # open_clip zero-fills a bias a CLIP checkpoint lacks
             with torch.no_grad():
                 self.clip.logit_bias.fill_(logit_bias_init)

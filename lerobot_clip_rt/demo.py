@@ -12,8 +12,10 @@
 Every stage leaves a ``.done`` marker; a rerun reuses finished stages unless ``--redo=true``.
 Ablations run through flags on the same data and budget: ``--methods='[clip_rt,passive,action,zero]'``
 (CLIP-RT-Passive: no STA data; CLIP-RT-Action: primitives as action tokens; CLIP-RT-Zero: no
-in-domain fine-tuning, which for the tiny backbone means its random initialisation),
-``--few_shot='[1,5]'`` (demos per task) and ``--single_task=true`` (one policy per task).
+in-domain fine-tuning), ``--few_shot='[1,5,10]'`` (demos per task) and ``--single_task=true`` (one
+policy per task). ``--pretrained=<checkpoint>`` (from ``clip-rt-pretrain``) makes every training
+run fine-tune that checkpoint, and Zero evaluate it as is; without it Zero is the tiny
+backbone's random initialisation.
 """
 
 from __future__ import annotations
@@ -76,6 +78,9 @@ class DemoConfig:
     eval_episodes: int = 20
     # Camera image size (square) recorded and evaluated.
     image_size: int = 96
+    # A policy checkpoint (a pretrained_model folder, e.g. from clip-rt-pretrain) that every
+    # training run fine-tunes and that the zero method evaluates; None trains from scratch.
+    pretrained: Path | None = None
     # Seeds collection, STA, training and evaluation.
     seed: int = 0
     # Rerun every stage instead of reusing the finished ones.
@@ -190,13 +195,19 @@ def run_demo(config: DemoConfig) -> dict:
         runs[f"clip_rt_{shots}shot"] = (dataset(f"fewshot_{shots}", [view / "teleop", view / "sta"]), {})
 
     steps = config.steps or json.loads(config.train_config.read_text())["steps"]
+
+    def train(name: str, data: Path, overrides: dict | None = None) -> Path:
+        init_from, seed = config.pretrained, config.seed
+        return train_stage(
+            stages, name, data, config.train_config, steps, seed, init_from, overrides, "4/6 lerobot-train"
+        )
+
     checkpoints: dict[str, Path | None] = {}
     for name, (data, overrides) in runs.items():
-        checkpoints[name] = None if data is None else _train(stages, name, data, overrides, config, steps)
+        checkpoints[name] = config.pretrained if data is None else train(name, data, overrides)
     if config.single_task:
         for task in config.tasks:
-            data = dataset(f"single_{task}", [teleop, sta], tasks=[task])
-            checkpoints[f"single_{task}"] = _train(stages, f"single_{task}", data, {}, config, steps)
+            checkpoints[f"single_{task}"] = train(f"single_{task}", dataset(f"single_{task}", [teleop, sta], [task]))
 
     results: dict[str, dict[str, float]] = {"random": {}}
     for task in config.tasks:
@@ -218,22 +229,44 @@ def run_demo(config: DemoConfig) -> dict:
     return results
 
 
-def _train(stages: Stages, name: str, data: Path, overrides: dict, config: DemoConfig, steps: int) -> Path:
+def train_stage(
+    stages: Stages,
+    name: str,
+    data: Path,
+    train_config: Path,
+    steps: int,
+    seed: int,
+    init_from: Path | None = None,
+    overrides: dict | None = None,
+    title: str = "lerobot-train",
+) -> Path:
+    """``lerobot-train`` on ``data`` as stage ``train/<name>``; returns its last pretrained_model folder.
+
+    With ``init_from`` the run fine-tunes that checkpoint (``--policy.path``). LeRobot then takes
+    the policy settings from the checkpoint, so the train config's policy section is passed on
+    the command line (the optimiser and schedule of this run, not of the pretraining run).
+    """
+    policy: list[str] = []
+    if init_from is not None:
+        settings = json.loads(train_config.read_text())["policy"]
+        kept = {k: v for k, v in settings.items() if k not in ("type", "clip_model", "clip_pretrained")}
+        policy = [f"--policy.path={init_from}", *(f"--policy.{k}={_cli_value(v)}" for k, v in kept.items())]
+
     def work(folder: Path) -> None:
         command = [
-            _bin("lerobot-train"), f"--config_path={config.train_config}", f"--dataset.root={data}",
+            _bin("lerobot-train"), f"--config_path={train_config}", *policy, f"--dataset.root={data}",
             f"--dataset.repo_id=local/{name}", f"--output_dir={folder / 'run'}", f"--steps={steps}",
-            f"--seed={config.seed}", *(f"--{k}={v}" for k, v in overrides.items()),
+            f"--seed={seed}", *(f"--{k}={v}" for k, v in (overrides or {}).items()),
         ]  # fmt: skip
         _stream(command, folder / "train.log", steps, f"train {name}")
 
     return (
-        stages.run(f"train/{name}", work, title=f"4/6 lerobot-train {name}")
-        / "run"
-        / "checkpoints"
-        / "last"
-        / "pretrained_model"
+        stages.run(f"train/{name}", work, title=f"{title} {name}") / "run" / "checkpoints" / "last" / "pretrained_model"
     )
+
+
+def _cli_value(value: object) -> str:
+    return value if isinstance(value, str) else json.dumps(value)
 
 
 def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, config: DemoConfig) -> float:
@@ -284,7 +317,7 @@ def _plots(config: DemoConfig, results: dict, checkpoints: dict[str, Path | None
     plots = config.output / "plots"
     plots.mkdir(exist_ok=True)
     plot_success(results, config.tasks, plots / "success_per_task.png")
-    logs = {n: config.output / "train" / n / "train.log" for n, c in checkpoints.items() if c is not None}
+    logs = {n: log for n in checkpoints if (log := config.output / "train" / n / "train.log").is_file()}
     if logs:
         plot_loss(logs, plots / "training_loss.png")
     if checkpoints.get("clip_rt"):

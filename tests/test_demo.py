@@ -6,6 +6,8 @@ import json
 from pathlib import Path
 
 from lerobot_clip_rt.demo import DemoConfig, run_demo
+from lerobot_clip_rt.envs.tasks import TASKS
+from lerobot_clip_rt.pretrain import PretrainConfig, pretrain
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
@@ -50,3 +52,30 @@ def test_demo_ablation_flags_run_on_the_same_data(tmp_path):
         (tmp_path / "demo/train/action/run/checkpoints/last/pretrained_model/config.json").read_text()
     )
     assert action_config["action_representation"] == "tokens"
+
+
+def test_sim_pretraining_feeds_zero_and_few_shot_fine_tuning(tmp_path):
+    train_config = json.loads((CONFIGS / "demo_tabletop.json").read_text())
+    train_config.update(batch_size=4, log_freq=1, save_freq=1)
+    (tmp_path / "train.json").write_text(json.dumps(train_config))
+    pretrain_config = json.loads((CONFIGS / "pretrain_tabletop.json").read_text())
+    pretrain_config.update(batch_size=4, log_freq=1, save_freq=2)
+    pretrain_config["policy"]["optimizer_lr"] = 0.002
+    (tmp_path / "pretrain.json").write_text(json.dumps(pretrain_config))
+    held_out = [task for task in TASKS if task not in ("point", "pick")]
+    checkpoint = pretrain(PretrainConfig(output=tmp_path / "pretrain", held_out=held_out, demos_per_task=1,
+                                         steps=2, train_config=tmp_path / "pretrain.json"))  # fmt: skip
+    dataset = json.loads((tmp_path / "pretrain/dataset/lerobot/meta/info.json").read_text())
+    assert dataset["total_episodes"] == 2  # one demo of each pretraining task
+    assert json.loads((checkpoint / "config.json").read_text())["optimizer_lr"] == 0.002
+
+    config = DemoConfig(
+        output=tmp_path / "demo", tasks=["knock_over"], demos_per_task=2, sta_per_demo=1, steps=1, eval_episodes=1,
+        methods=["zero"], few_shot=[1], pretrained=checkpoint, train_config=tmp_path / "train.json",
+    )  # fmt: skip
+    results = run_demo(config)
+    assert set(results) == {"random", "zero", "clip_rt_1shot"}
+    run = tmp_path / "demo/train/clip_rt_1shot/run/checkpoints/last/pretrained_model"
+    assert json.loads((run / "train_config.json").read_text())["policy"]["pretrained_path"] == str(checkpoint)
+    # The fine-tuning run uses the demo's optimiser settings, not the pretraining run's.
+    assert json.loads((run / "config.json").read_text())["optimizer_lr"] == train_config["policy"]["optimizer_lr"]

@@ -30,6 +30,10 @@ class ClipBackboneConfig(PreTrainedConfig):
     image_key: str | None = None
     # RandomResizedCrop scale range used while training (the authors' augmentation).
     train_crop_scale: tuple[float, float] = (0.9, 1.0)
+    # Keep the text tower's token embedding fixed. Trained from scratch, clip-rt-tiny's 49,408 x 64
+    # table is two thirds of its parameters and a third of each CPU step, while the vocabulary's
+    # texts use a few hundred tokens; the rest of the text tower still trains.
+    freeze_token_embedding: bool = False
 
     # The backbone sees CLIP-normalised images (the processor applies open_clip's mean/std),
     # and the actions are used in their own units: nothing else is normalised.
@@ -113,7 +117,8 @@ class ClipRTConfig(ClipBackboneConfig):
     Training defaults follow the authors' fine-tuning recipe (batch 16, 100 warmup steps).
     """
 
-    # Starting value of the learnable logit bias; None trains without one, like the paper.
+    # Starting value of the learnable logit bias; None keeps the model's own (none for the
+    # paper's CLIP, so its loss is equation (3); -10 for clip-rt-tiny, as SigLIP starts).
     logit_bias_init: float | None = None
     # JSON object {primitive text: action vector}; None uses the paper's 58 primitives.
     # Actions are language, so a new list can be swapped in at inference without retraining.
@@ -125,6 +130,9 @@ class ClipRTConfig(ClipBackboneConfig):
     # with the batch's supervisions. False is equation (3) as printed; see the README's
     # "What makes CIL learn" for why the default adds them.
     contrast_primitives: bool = True
+    # Also score every frame's supervision text against all primitives (text rows, same keys),
+    # so the text tower learns which phrasings name which primitive; needs contrast_primitives.
+    align_supervision: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()

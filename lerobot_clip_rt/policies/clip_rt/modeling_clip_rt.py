@@ -56,6 +56,8 @@ class ClipBackbonePolicy(PreTrainedPolicy):
             load_weights=load_backbone_weights,
             logit_bias_init=logit_bias_init,
         )
+        if config.freeze_token_embedding:
+            self.backbone.clip.token_embedding.requires_grad_(False)
         image_size = self.backbone.clip.visual.image_size
         self._train_crop = v2.RandomResizedCrop(image_size, scale=config.train_crop_scale, antialias=True)
 
@@ -181,6 +183,10 @@ class ClipRTPolicy(ClipBackbonePolicy):
         loss = contrastive_imitation_loss(
             context, supervision, keys, self.backbone.logit_scale, self.backbone.logit_bias, primitives
         )
+        if primitives is not None and self.config.align_supervision:
+            loss = loss + contrastive_imitation_loss(
+                supervision, supervision, keys, self.backbone.logit_scale, self.backbone.logit_bias, primitives
+            )
         with torch.no_grad():
             best = (context @ supervision.T).argmax(dim=1)
             accuracy = (keys[best] == keys).float().mean().item()
