@@ -61,7 +61,7 @@ class DemoConfig:
     # so the demo's default scenes hold only the task's own objects; None: the env's default.
     distractors: int | None = 0
     # Scripted language-teleop demos per task.
-    demos_per_task: int = 100
+    demos_per_task: int = 60
     # STA trajectories per demo (the paper: 3).
     sta_per_demo: int = 1
     # Methods trained and evaluated on the same data and budget (see the module docstring).
@@ -95,21 +95,21 @@ class DemoConfig:
 class Stages:
     """Runs a stage once: its folder gets a ``.done`` marker when it finishes."""
 
-    def __init__(self, root: Path, redo: bool):
-        self.root, self.redo = root, redo
+    def __init__(self, root: Path, redo: bool, command: str = "demo"):
+        self.root, self.redo, self.command = root, redo, command
 
     def run(self, name: str, work: Callable[[Path], object], *, title: str) -> Path:
         folder = self.root / name
         if (folder / ".done").exists() and not self.redo:
-            print(f"[demo] {title}: reusing {folder}")
+            print(f"[{self.command}] {title}: reusing {folder}")
             return folder
         shutil.rmtree(folder, ignore_errors=True)
         folder.mkdir(parents=True)
         start = time.perf_counter()
-        print(f"[demo] {title} ...")
+        print(f"[{self.command}] {title} ...")
         work(folder)
         (folder / ".done").write_text(f"{time.perf_counter() - start:.1f}\n")
-        print(f"[demo] {title}: done in {time.perf_counter() - start:.0f} s")
+        print(f"[{self.command}] {title}: done in {time.perf_counter() - start:.0f} s")
         return folder
 
 

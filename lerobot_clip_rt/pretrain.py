@@ -64,7 +64,7 @@ class PretrainConfig:
 
 def pretrain(config: PretrainConfig) -> Path:
     """Collect, convert and train; returns the checkpoint folder."""
-    stages = Stages(config.output, config.redo)
+    stages = Stages(config.output, config.redo, command="pretrain")
     start = time.perf_counter()
     teleop = stages.run(
         "teleop",
