@@ -144,13 +144,7 @@ def _subset(source: Path, target: Path, demos_per_task: int) -> None:
 def run_demo(config: DemoConfig) -> dict:
     stages = Stages(config.output, config.redo)
     size = config.image_size
-    teleop = stages.run(
-        "teleop",
-        lambda d: collect(TeleopConfig(tasks=config.tasks, episodes=config.demos_per_task, operator="scripted",
-                                       output=d, seed=config.seed, observation_size=size,
-                                       distractors=config.distractors)),
-        title=f"1/6 scripted language teleop, {config.demos_per_task} demos x {len(config.tasks)} tasks",
-    )  # fmt: skip
+    teleop = teleop_stage(stages, config.tasks, config.demos_per_task, config.seed, size, config.distractors, "1/6")
     sta = stages.run(
         "sta",
         lambda d: augment_demos(AugmentConfig(input=teleop, output=d, per_demo=config.sta_per_demo, seed=config.seed,
@@ -194,13 +188,9 @@ def run_demo(config: DemoConfig) -> dict:
         view = stages.run(f"fewshot_{shots}", subset_work, title=f"few-shot view, {shots} demos per task")
         runs[f"clip_rt_{shots}shot"] = (dataset(f"fewshot_{shots}", [view / "teleop", view / "sta"]), {})
 
-    steps = config.steps or json.loads(config.train_config.read_text())["steps"]
-
     def train(name: str, data: Path, overrides: dict | None = None) -> Path:
-        init_from, seed = config.pretrained, config.seed
-        return train_stage(
-            stages, name, data, config.train_config, steps, seed, init_from, overrides, "4/6 lerobot-train"
-        )
+        return train_stage(stages, name, data, config.train_config, config.steps, config.seed, config.pretrained,
+                           overrides, title="4/6 lerobot-train")  # fmt: skip
 
     checkpoints: dict[str, Path | None] = {}
     for name, (data, overrides) in runs.items():
@@ -229,12 +219,25 @@ def run_demo(config: DemoConfig) -> dict:
     return results
 
 
+def teleop_stage(
+    stages: Stages, tasks: list[str], demos_per_task: int, seed: int, image_size: int, distractors: int | None,
+    number: str,
+) -> Path:  # fmt: skip
+    """The scripted operator's language teleop on ``tasks`` as stage ``teleop``; returns its folder."""
+    return stages.run(
+        "teleop",
+        lambda d: collect(TeleopConfig(tasks=tasks, episodes=demos_per_task, operator="scripted", output=d, seed=seed,
+                                       observation_size=image_size, distractors=distractors)),
+        title=f"{number} scripted language teleop, {demos_per_task} demos x {len(tasks)} tasks",
+    )  # fmt: skip
+
+
 def train_stage(
     stages: Stages,
     name: str,
     data: Path,
     train_config: Path,
-    steps: int,
+    steps: int | None,
     seed: int,
     init_from: Path | None = None,
     overrides: dict | None = None,
@@ -245,11 +248,14 @@ def train_stage(
     With ``init_from`` the run fine-tunes that checkpoint (``--policy.path``). LeRobot then takes
     the policy settings from the checkpoint, so the train config's policy section is passed on
     the command line (the optimiser and schedule of this run, not of the pretraining run).
+    ``steps`` None takes the train config's.
     """
+    train_settings = json.loads(train_config.read_text())
+    steps = steps or train_settings["steps"]
     policy: list[str] = []
     if init_from is not None:
-        settings = json.loads(train_config.read_text())["policy"]
-        kept = {k: v for k, v in settings.items() if k not in ("type", "clip_model", "clip_pretrained")}
+        own = ("type", "clip_model", "clip_pretrained")
+        kept = {k: v for k, v in train_settings["policy"].items() if k not in own}
         policy = [f"--policy.path={init_from}", *(f"--policy.{k}={_cli_value(v)}" for k, v in kept.items())]
 
     def work(folder: Path) -> None:

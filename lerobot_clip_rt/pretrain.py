@@ -15,7 +15,6 @@ with the env's distractors, with paraphrased supervision; it is converted and tr
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import dataclass, field
@@ -23,10 +22,9 @@ from pathlib import Path
 
 from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
-from lerobot_clip_rt.demo import Stages, train_stage
+from lerobot_clip_rt.demo import Stages, teleop_stage, train_stage
 from lerobot_clip_rt.envs.tasks import TASKS
 from lerobot_clip_rt.errors import ConfigError, parse_config
-from lerobot_clip_rt.teleop.cli import TeleopConfig, collect
 
 
 @dataclass
@@ -66,22 +64,23 @@ def pretrain(config: PretrainConfig) -> Path:
     """Collect, convert and train; returns the checkpoint folder."""
     stages = Stages(config.output, config.redo, command="pretrain")
     start = time.perf_counter()
-    teleop = stages.run(
-        "teleop",
-        lambda d: collect(TeleopConfig(tasks=config.tasks, episodes=config.demos_per_task, operator="scripted",
-                                       output=d, seed=config.seed, observation_size=config.image_size,
-                                       distractors=config.distractors)),
-        title=f"1/3 scripted language teleop, {config.demos_per_task} demos x {len(config.tasks)} tasks",
-    )  # fmt: skip
+    teleop = teleop_stage(
+        stages, config.tasks, config.demos_per_task, config.seed, config.image_size, config.distractors, "1/3"
+    )
     dataset = stages.run(
         "dataset",
         lambda d: convert(TeleopConvertConfig(inputs=[teleop], output=d / "lerobot", image_size=config.image_size,
                                               repo_id="local/clip_rt_sim_pretrain", overwrite=True)),
         title="2/3 LeRobotDataset",
     )  # fmt: skip
-    steps = config.steps or json.loads(config.train_config.read_text())["steps"]
     checkpoint = train_stage(
-        stages, "pretrain", dataset / "lerobot", config.train_config, steps, config.seed, title="3/3 lerobot-train"
+        stages,
+        "pretrain",
+        dataset / "lerobot",
+        config.train_config,
+        config.steps,
+        config.seed,
+        title="3/3 lerobot-train",
     )
     print(f"[pretrain] {', '.join(config.tasks)} -> {checkpoint} ({time.perf_counter() - start:.0f} s)")
     return checkpoint
