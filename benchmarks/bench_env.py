@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_clip_rt.data.teleop import TeleopConfig, collect
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
-from lerobot_clip_rt.teleop.cli import TeleopConfig, collect
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
 

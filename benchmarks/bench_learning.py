@@ -34,15 +34,11 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from torch import nn
 from tqdm import tqdm
 
+from lerobot_clip_rt.data.operator import ScriptedFrames, scripted_frames
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
-from lerobot_clip_rt.policies.clip_rt import (
-    ClipImageProcessorStep,
-    ClipRTConfig,
-    ClipRTPolicy,
-    make_clip_rt_pre_post_processors,
-)
+from lerobot_clip_rt.policies.clip_rt import ClipRTConfig, ClipRTPolicy, make_clip_rt_pre_post_processors
+from lerobot_clip_rt.policies.common import ClipImageProcessorStep
 from lerobot_clip_rt.supervision import SupervisionTable
-from lerobot_clip_rt.teleop.operator import ScriptedFrames, scripted_frames
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, NUM_PRIMITIVES
 
 IMAGE_KEY = "observation.images.image"

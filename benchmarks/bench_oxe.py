@@ -4,7 +4,7 @@ The fixture shards (real TFDS format) are replicated record for record into a la
 per source, so both readers see identical bytes. Frames/s counts every feature of every step
 with every image decoded (what ``tfds ... as_dataset`` does), timed after each dataset's first
 episode (TensorFlow's one-off graph set-up is left out); the worker figure is the whole
-``clip-rt-convert oxe`` run (read, label, resize, write, merge) with 2 tasks on 1 vs 2 workers.
+``clip-rt-convert oxe`` run (read, label, resize, write, merge) with 2 jobs on 1 vs 2 workers.
 
 Run: ``make bench-oxe`` (creates ``benchmarks/.tf-venv`` with TensorFlow for the comparison), or
 ``.venv/bin/python benchmarks/bench_oxe.py [--copies 40] [--tf-python PATH]``.
@@ -94,9 +94,9 @@ def main() -> None:
         for workers in (1, 2):
             output = Path(tmp) / f"out{workers}"
             start = time.perf_counter()
-            counts = convert(OxeConvertConfig(inputs=big, output=output, fps=10, tasks=2, workers=workers))
+            counts = convert(OxeConvertConfig(inputs=big, output=output, fps=10, jobs=2, workers=workers))
             rates[workers] = counts["frames"] / (time.perf_counter() - start)
-        print(f"convert, 2 tasks: 1 worker {rates[1]:.1f} frames/s, 2 workers {rates[2]:.1f} frames/s, "
+        print(f"convert, 2 jobs: 1 worker {rates[1]:.1f} frames/s, 2 workers {rates[2]:.1f} frames/s, "
               f"speed-up {rates[2] / rates[1]:.2f}x")  # fmt: skip
 
 

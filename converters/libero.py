@@ -29,16 +29,16 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 from sklearn.cluster import KMeans
 from tqdm import tqdm
 
-from lerobot_clip_rt.supervision import SUPERVISION_FEATURES
+from lerobot_clip_rt.supervision import IMAGE_KEY, MOTION_ID_KEY, SUPERVISION_FEATURES, SUPERVISION_KEY, TASK_KEY
 from lerobot_clip_rt.vocabulary import MotionVocabulary
 
 from .writer import DatasetWriter, OutputConfig, image_feature, resize_square
 
-CAMERAS = {"observation.images.image": "agentview_rgb", "observation.images.image2": "eye_in_hand_rgb"}
-VOCABULARY_NAME = "clip_rt_vocabulary.json"
+CAMERAS = {IMAGE_KEY: "agentview_rgb", f"{OBS_IMAGES}.image2": "eye_in_hand_rgb"}
 DISCRETIZE_CHOICES = (8, 16, 32, 64, 128)
 NOOP_THRESHOLD = 1e-4
 # robosuite's OSC_POSE controller maps [-1, 1] to at most 5 cm and 0.5 rad per step
@@ -140,7 +140,7 @@ def _read(handle: h5py.File, path: Path, name: str, drop_noops: bool) -> Demo:
     keep = ~noop_mask(actions) if drop_noops else np.ones(len(actions), dtype=bool)
     if not keep.any():
         raise ValueError(f"{where}: no step left (empty, or only no-ops)")
-    frame_size = obs[CAMERAS["observation.images.image"]].shape[1]
+    frame_size = obs[CAMERAS[IMAGE_KEY]].shape[1]
     return Demo(path, name, task_language(path), keep, state[keep], actions[keep], frame_size)
 
 
@@ -209,12 +209,12 @@ def describe(action: np.ndarray, decimals: int = 1) -> str:
 def features(image_size: int) -> dict[str, dict]:
     return {
         **{key: image_feature((image_size, image_size, 3)) for key in CAMERAS},
-        "observation.state": {
+        OBS_STATE: {
             "dtype": "float32",
             "shape": (8,),
             "names": ["x", "y", "z", "ax", "ay", "az", "g1", "g2"],
         },
-        "action": {"dtype": "float32", "shape": (7,), "names": ["x", "y", "z", "roll", "pitch", "yaw", "gripper"]},
+        ACTION: {"dtype": "float32", "shape": (7,), "names": ["x", "y", "z", "roll", "pitch", "yaw", "gripper"]},
     }
 
 
@@ -250,23 +250,21 @@ def convert(config: LiberoConvertConfig) -> dict:
         spec.update(SUPERVISION_FEATURES)
         counts["vocabulary"] = len(texts)
     with DatasetWriter(config.output, config.repo_id, config.fps, spec, config.robot_type,
-                       overwrite=config.overwrite) as writer:  # fmt: skip
+                       overwrite=config.overwrite, vocabulary=vocabulary) as writer:  # fmt: skip
         for demo, images in tqdm(with_frames(demos), total=len(demos), desc="write LIBERO", unit="episode"):
-            ids = None if vocabulary is None else vocabulary.match_actions(demo.actions, atol=1e-6)
+            ids = None if vocabulary is None else vocabulary.match_actions(demo.actions)
             frames = []
             for t in range(len(demo.actions)):
                 frame = {key: resize_square(images[key][t], size) for key in CAMERAS}
-                frame["observation.state"] = demo.state[t].astype(np.float32)
-                frame["action"] = demo.actions[t].astype(np.float32)
-                frame["task"] = demo.task
+                frame[OBS_STATE] = demo.state[t].astype(np.float32)
+                frame[ACTION] = demo.actions[t].astype(np.float32)
+                frame[TASK_KEY] = demo.task
                 if ids is not None:
-                    frame["supervision"] = vocabulary.texts[ids[t]]
-                    frame["motion_id"] = np.array([ids[t]], dtype=np.int64)
+                    frame[SUPERVISION_KEY] = vocabulary.texts[ids[t]]
+                    frame[MOTION_ID_KEY] = np.array([ids[t]], dtype=np.int64)
                 frames.append(frame)
             writer.add_episode(frames, where=demo.where)
         counts["frames"] = writer.frames
-        if vocabulary is not None:
-            vocabulary.to_json(writer.staging / "meta" / VOCABULARY_NAME)
     if "l1_to_original" in counts:
         logging.info("k=%d: mean L1 to the original actions %.4f", config.discretize_k, counts["l1_to_original"])
     config.publish()

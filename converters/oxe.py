@@ -6,9 +6,9 @@ standardised 7D action, ``supervision`` = a paraphrase drawn with a seed per epi
 ``motion_id`` = the primitive id, task = the instruction. Steps with no dominant motion are
 dropped, as the paper does, and counted.
 
-The work is split by shard into datatrove tasks (local processes, Slurm or Ray). Each task
-writes its own dataset under the work folder; a finished task is never redone, so a killed
-conversion resumes where it stopped. The task datasets are merged in shard order with
+The work is split by shard into ``--jobs`` conversion jobs (datatrove tasks: local processes,
+Slurm or Ray). Each job writes its own dataset under the work folder; a finished job is never
+redone, so a killed conversion resumes where it stopped. The job datasets are merged in shard order with
 LeRobot's ``aggregate_datasets`` and moved into place only when complete, so the result
 equals a single-process conversion and the output path never holds a partial dataset.
 """
@@ -27,14 +27,29 @@ from pathlib import Path
 import numpy as np
 from datatrove.pipeline.base import PipelineStep
 from lerobot.datasets.aggregate import aggregate_datasets
+from lerobot.utils.constants import ACTION, OBS_STATE
 from tqdm import tqdm
 
-from lerobot_clip_rt.supervision import SUPERVISION_FEATURES
-from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, NO_MOTION, label_actions_7d, sample_paraphrase, type_to_primitive
+from lerobot_clip_rt.supervision import (
+    IMAGE_KEY,
+    MOTION_ID_KEY,
+    SUPERVISION_FEATURES,
+    SUPERVISION_KEY,
+    TASK_KEY,
+    VOCABULARY_FILE,
+)
+from lerobot_clip_rt.vocabulary import (
+    LOOKUP_TABLE,
+    NO_MOTION,
+    MotionVocabulary,
+    label_actions_7d,
+    sample_paraphrase,
+    type_to_primitive,
+)
 
 from .oxe_specs import OxeSpec, instruction, load_specs, parse_selector, select, spec_for, standardize
 from .rlds import RldsDataset
-from .writer import IMAGE_KEY, DatasetWriter, OutputConfig, image_feature, resize_square
+from .writer import DatasetWriter, OutputConfig, image_feature, resize_square
 
 OXE_ACTION_KEY = "oxe_action"
 REPORT_NAME = "conversion_report.json"
@@ -59,8 +74,9 @@ class OxeConvertConfig(OutputConfig):
     spec_file: Path | None = None
     # Seeds the paraphrase drawn as each frame's supervision text.
     seed: int = 0
-    # datatrove tasks the shards are split into (each writes its own part, resumable per task).
-    tasks: int = 1
+    # Conversion jobs (datatrove tasks) the shards are split into; each writes its own part and
+    # resumes on its own.
+    jobs: int = 1
     # Tasks run at once (local executor: processes).
     workers: int = 1
     # Where the tasks run: local | slurm | ray.
@@ -123,8 +139,8 @@ def dataset_layout(config: OxeConvertConfig, sources: list[Source]) -> tuple[flo
     if len(sources) == 1 and sources[0].spec.state:  # a mixture's states differ in meaning and size
         source = sources[0]
         width = sum(_selector_width(source.dataset, s) for s in source.spec.state)
-        features["observation.state"] = {"dtype": "float32", "shape": (width,), "names": None}
-    features["action"] = {"dtype": "float32", "shape": (LOOKUP_TABLE.shape[1],), "names": None}
+        features[OBS_STATE] = {"dtype": "float32", "shape": (width,), "names": None}
+    features[ACTION] = {"dtype": "float32", "shape": (LOOKUP_TABLE.shape[1],), "names": None}
     features[OXE_ACTION_KEY] = {
         "dtype": "float32", "shape": (7,), "names": ["x", "y", "z", "roll", "pitch", "yaw", "gripper"],
     }  # fmt: skip
@@ -154,7 +170,7 @@ class EpisodeConverter:
 
     def __init__(self, config: OxeConvertConfig, features: dict):
         self.config = config
-        self.with_state = "observation.state" in features
+        self.with_state = OBS_STATE in features
         self.counts: Counter = Counter()
 
     def frames(self, source: Source, episode, where: str) -> list[dict]:
@@ -185,14 +201,14 @@ class EpisodeConverter:
                 image = np.repeat(image, 3, axis=2)
             frame = {
                 IMAGE_KEY: resize_square(image, self.config.image_size),
-                "action": LOOKUP_TABLE[primitive].astype(np.float32),
+                ACTION: LOOKUP_TABLE[primitive].astype(np.float32),
                 OXE_ACTION_KEY: actions[row].astype(np.float32),
-                "supervision": sample_paraphrase(primitive, rng),
-                "motion_id": np.array([primitive], dtype=np.int64),
-                "task": text,
+                SUPERVISION_KEY: sample_paraphrase(primitive, rng),
+                MOTION_ID_KEY: np.array([primitive], dtype=np.int64),
+                TASK_KEY: text,
             }
             if state is not None:
-                frame["observation.state"] = state[step].astype(np.float32)
+                frame[OBS_STATE] = state[step].astype(np.float32)
             frames.append(frame)
         return frames
 
@@ -274,7 +290,7 @@ def _write_json(path: Path, payload: dict) -> None:
 
 def _fingerprint(config: OxeConvertConfig) -> dict:
     """What decides the task datasets' content: a work folder is only resumed with the same."""
-    keys = ("inputs", "split", "image_size", "fps", "seed", "tasks", "repo_id")  # not on_error: a retry may change it
+    keys = ("inputs", "split", "image_size", "fps", "seed", "jobs", "repo_id")  # not on_error: a retry may change it
     described = {k: str(v) for k, v in asdict(config).items() if k in keys}
     if config.spec_file is not None:
         described["spec_file"] = hashlib.sha256(Path(config.spec_file).read_bytes()).hexdigest()
@@ -284,11 +300,11 @@ def _fingerprint(config: OxeConvertConfig) -> dict:
 def merge(config: OxeConvertConfig) -> dict:
     """Aggregate the finished task datasets in rank order into the output; returns the report."""
     work = config.resolved_work_dir()
-    parts = [json.loads((work / "reports" / f"{r:05d}.json").read_text()) for r in range(config.tasks)]
-    roots = [work / "tasks" / f"{r:05d}" for r in range(config.tasks) if (work / "tasks" / f"{r:05d}").exists()]
+    parts = [json.loads((work / "reports" / f"{r:05d}.json").read_text()) for r in range(config.jobs)]
+    roots = [work / "tasks" / f"{r:05d}" for r in range(config.jobs) if (work / "tasks" / f"{r:05d}").exists()]
     if not roots:
         raise ValueError(f"nothing to write: no episode of {[str(p) for p in config.inputs]} has a labelled step")
-    report: dict = {"inputs": [str(p) for p in config.inputs], "tasks": config.tasks, "skipped": []}
+    report: dict = {"inputs": [str(p) for p in config.inputs], "jobs": config.jobs, "skipped": []}
     for part in parts:
         report["skipped"] += part.pop("skipped")
         for key, value in part.items():
@@ -299,6 +315,7 @@ def merge(config: OxeConvertConfig) -> dict:
         [f"{config.repo_id}_task{i}" for i in range(len(roots))], config.repo_id, roots=roots, aggr_root=staging
     )
     _write_json(staging / "meta" / REPORT_NAME, report)
+    MotionVocabulary.default().to_json(staging / "meta" / VOCABULARY_FILE)  # what motion_id indexes
     if config.output.exists():
         shutil.rmtree(config.output)
     shutil.move(staging, config.output)
@@ -331,8 +348,8 @@ def convert(config: OxeConvertConfig) -> dict:
     """Run the whole conversion (resuming a killed one); returns the report's counts."""
     if config.on_error not in ("raise", "skip"):
         raise ValueError("--on_error must be 'raise' or 'skip'")
-    if config.tasks < 1 or config.workers < 1:
-        raise ValueError("--tasks and --workers must be at least 1")
+    if config.jobs < 1 or config.workers < 1:
+        raise ValueError("--jobs and --workers must be at least 1")
     if config.output.exists() and not config.overwrite:
         raise FileExistsError(f"{config.output} already exists (pass --overwrite=true to replace it)")
     sources = open_sources(config)
@@ -343,11 +360,11 @@ def convert(config: OxeConvertConfig) -> dict:
     if stamp.exists() and json.loads(stamp.read_text()) != fingerprint:
         raise ValueError(f"{work} holds a conversion with other settings; delete it or pass another --work_dir")
     _write_json(stamp, fingerprint)
-    logging.info("%d shards of %d dataset(s) in %d task(s)", len(work_units(sources)), len(sources), config.tasks)
-    converting = _executor(config, [ConvertShards(config)], config.tasks, work / "logs" / "convert")
+    logging.info("%d shards of %d dataset(s) in %d job(s)", len(work_units(sources)), len(sources), config.jobs)
+    converting = _executor(config, [ConvertShards(config)], config.jobs, work / "logs" / "convert")
     if config.executor == "slurm":  # the merge waits for the conversion jobs on the cluster
         _executor(config, [MergeTasks(config)], 1, work / "logs" / "merge", depends=converting).run()
-        return {"submitted_tasks": config.tasks}
+        return {"submitted_jobs": config.jobs}
     converting.run()
     report = merge(config)
     shutil.rmtree(work)

@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from lerobot.utils.constants import ACTION, OBS_STATE
 from PIL import Image
 from tqdm import tqdm
 
-from lerobot_clip_rt.supervision import SUPERVISION_FEATURES
-from lerobot_clip_rt.teleop.recording import (
+from lerobot_clip_rt.data.episodes import (
     DONE,
     Step,
     complete_episode_directories,
@@ -26,9 +26,10 @@ from lerobot_clip_rt.teleop.recording import (
     episode_meta,
     read_episode,
 )
+from lerobot_clip_rt.supervision import IMAGE_KEY, MOTION_ID_KEY, SUPERVISION_FEATURES, SUPERVISION_KEY, TASK_KEY
 from lerobot_clip_rt.vocabulary import MotionVocabulary, gripper_commands_to_states
 
-from .writer import IMAGE_KEY, DatasetWriter, OutputConfig, image_feature
+from .writer import DatasetWriter, OutputConfig, image_feature
 
 AUGMENTED_KEY = "augmented"
 
@@ -57,8 +58,8 @@ class TeleopConvertConfig(OutputConfig):
 def features(image_shape: tuple[int, int, int]) -> dict[str, dict]:
     return {
         IMAGE_KEY: image_feature(image_shape),
-        "observation.state": {"dtype": "float32", "shape": (7,), "names": None},
-        "action": {"dtype": "float32", "shape": (8,), "names": None},
+        OBS_STATE: {"dtype": "float32", "shape": (7,), "names": None},
+        ACTION: {"dtype": "float32", "shape": (8,), "names": None},
         AUGMENTED_KEY: {"dtype": "int64", "shape": (1,), "names": None},
         **SUPERVISION_FEATURES,
     }
@@ -81,12 +82,12 @@ def _frames(steps: list[Step], size: int | None) -> Iterator[dict]:
             raise ValueError(f"{step.name}.json: 'prev_eef_pose' must hold 6 numbers")
         yield {
             IMAGE_KEY: _image(step, size),
-            "observation.state": np.append(step.prev_eef_pose, gripper).astype(np.float32),
-            "action": step.action,
+            OBS_STATE: np.append(step.prev_eef_pose, gripper).astype(np.float32),
+            ACTION: step.action,
             AUGMENTED_KEY: np.array([int(step.source == "augmented")], dtype=np.int64),
-            "supervision": step.supervision,
-            "motion_id": np.array([motion_id], dtype=np.int64),
-            "task": step.instruction,
+            SUPERVISION_KEY: step.supervision,
+            MOTION_ID_KEY: np.array([motion_id], dtype=np.int64),
+            TASK_KEY: step.instruction,
         }
 
 
@@ -112,7 +113,7 @@ def convert(config: TeleopConvertConfig) -> dict[str, int]:
     first = next(s for s in read_episode(episodes[0]) if s.supervision.lower() != DONE)
     shape = (config.image_size, config.image_size, 3) if config.image_size else _image(first, None).shape
     with DatasetWriter(config.output, config.repo_id, config.fps, features(shape), config.robot_type,
-                       overwrite=config.overwrite) as writer:  # fmt: skip
+                       overwrite=config.overwrite, vocabulary=MotionVocabulary.default()) as writer:  # fmt: skip
         for directory in tqdm(episodes, desc="convert teleop", unit="episode"):
             steps = [s for s in read_episode(directory, config.default_source) if s.supervision.lower() != DONE]
             if steps and _image(steps[0], config.image_size).shape != shape:

@@ -17,8 +17,8 @@ import cv2
 import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-IMAGE_KEY = "observation.images.image"
-"""The camera key of LeRobot's datasets (and of its LIBERO env's main camera)."""
+from lerobot_clip_rt.supervision import VOCABULARY_FILE
+from lerobot_clip_rt.vocabulary import MotionVocabulary
 
 
 def image_feature(shape: tuple[int, int, int]) -> dict:
@@ -64,6 +64,7 @@ class DatasetWriter:
     """Context manager: ``with DatasetWriter(...) as w: w.add_episode(frames)``; finalised on exit.
 
     With no episode added, exiting raises, or with ``allow_empty`` writes nothing at all.
+    A dataset with ``motion_id`` frames names its ``vocabulary``, saved in ``meta/``.
     """
 
     def __init__(
@@ -75,6 +76,7 @@ class DatasetWriter:
         robot_type: str | None = None,
         overwrite: bool = False,
         allow_empty: bool = False,
+        vocabulary: MotionVocabulary | None = None,
     ):
         self.output = Path(output)
         if self.output.exists() and not overwrite:
@@ -84,6 +86,7 @@ class DatasetWriter:
         self.output.parent.mkdir(parents=True, exist_ok=True)
         self.repo_id = repo_id
         self.allow_empty = allow_empty
+        self.vocabulary = vocabulary
         self.dataset = LeRobotDataset.create(
             repo_id, fps=fps, features=features, root=self.staging, robot_type=robot_type, use_videos=False,
             image_writer_threads=4, video_backend=IMAGES_ONLY_VIDEO_BACKEND,
@@ -123,6 +126,8 @@ class DatasetWriter:
                 return
             raise ValueError("nothing to write: no episode was converted")
         self.dataset.finalize()
+        if self.vocabulary is not None:
+            self.vocabulary.to_json(self.staging / "meta" / VOCABULARY_FILE)
         if self.output.exists():
             shutil.rmtree(self.output)
         shutil.move(self.staging, self.output)

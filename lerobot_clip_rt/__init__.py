@@ -9,7 +9,7 @@ policies, open_clip and MuJoCo.
 from importlib import import_module
 
 _EXPORTS = {
-    "ClipImageProcessorStep": "lerobot_clip_rt.policies.clip_rt",
+    "ClipImageProcessorStep": "lerobot_clip_rt.policies.common",
     "ClipRTConfig": "lerobot_clip_rt.policies.clip_rt",
     "ClipRTPlusConfig": "lerobot_clip_rt.policies.clip_rt_plus",
     "ClipRTTabletopEnv": "lerobot_clip_rt.envs",

@@ -48,14 +48,15 @@ from PIL import Image
 from tqdm import tqdm
 
 import lerobot_policy_clip_rt  # noqa: F401  (registers the policies, their processor steps and the tabletop env)
+from lerobot_clip_rt.data.episodes import DONE, EpisodeWriter, claim_task_folder, next_free_episode
+from lerobot_clip_rt.data.operator import ScriptedOperator
+from lerobot_clip_rt.data.session import step_and_record
+from lerobot_clip_rt.data.translate import LLMTranslator, OfflineTranslator, TranslationError
 from lerobot_clip_rt.envs.configuration_tabletop import ClipRTTabletopEnv
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.errors import ConfigError, parse_config
+from lerobot_clip_rt.llm import ChatClient, LLMConfig, LLMError
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
-from lerobot_clip_rt.teleop.operator import ScriptedOperator
-from lerobot_clip_rt.teleop.recording import DONE, EpisodeWriter
-from lerobot_clip_rt.teleop.session import step_and_record
-from lerobot_clip_rt.teleop.translate import LLMConfig, LLMTranslator, OfflineTranslator, TranslationError
 from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, MotionVocabulary
 
 PAPER_CANDIDATES = ("move arm back", "move arm forward", "move arm to the right", "move arm to the left")
@@ -104,7 +105,7 @@ class LLMGuide:
         if not 0 <= config.alpha <= 1:
             raise ValueError(f"--guidance.alpha must be in [0, 1], got {config.alpha}")
         self.config = config
-        self.client = LLMTranslator(config.llm)
+        self.chat = ChatClient(config.llm)
         self.members = {}
         for candidate in config.candidates:
             ids = [i for i, t in enumerate(primitive_texts) if t == candidate or t.startswith(candidate + " ")]
@@ -123,8 +124,8 @@ class LLMGuide:
             {"type": "image_url", "image_url": {"url": url}},
         ]
         try:
-            reply = self.client.complete(system, user)
-        except TranslationError as err:
+            reply = self.chat.complete(system, user)
+        except LLMError as err:
             raise GuidanceError(str(err)) from err
         return self.parse(reply)
 
@@ -275,7 +276,6 @@ class Rollout:
             raise ValueError("--corrector=scripted and --record_to need --env.type=clip_rt_tabletop")
         self.translator = LLMTranslator(config.llm) if config.translator == "llm" else OfflineTranslator()
         self.guide = LLMGuide(config.guidance, self.policy.vocabulary.texts) if config.guidance.enable else None
-        self.recorded = 0
 
     def _batch(self, observation: dict) -> tuple[dict, np.ndarray]:
         observation = preprocess_observation(_batched(observation))
@@ -352,16 +352,11 @@ class Rollout:
         """Keep the episode if ``--record`` wants any of it; an episode with nothing to keep is removed."""
         if writer.steps_written == 0 or (self.config.record == "successful" and not success):
             shutil.rmtree(writer.directory)
-            self.recorded -= 1
             return
         writer.finish(success=success, steps=steps, corrections=corrections, recorded=self.config.record)
 
     def _writer(self, seed: int) -> EpisodeWriter:
-        directory = self.config.record_to / "raw" / "task_0" / f"episode_{self.recorded}"
-        while directory.exists():
-            self.recorded += 1
-            directory = self.config.record_to / "raw" / "task_0" / f"episode_{self.recorded}"
-        self.recorded += 1
+        directory = next_free_episode(claim_task_folder(self.config.record_to, 0, self.env.task.name))
         meta = {"task": self.env.task.name, "seed": seed, "instruction": self.env.task_description}
         return EpisodeWriter(directory, meta)
 

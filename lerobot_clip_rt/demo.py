@@ -36,13 +36,13 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from lerobot_clip_rt.augmentation import AugmentConfig, augment_demos
 from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
+from lerobot_clip_rt.data.augmentation import AugmentConfig, augment_demos
+from lerobot_clip_rt.data.episodes import episode_directories, episode_index, episode_path, task_folder
+from lerobot_clip_rt.data.teleop import TeleopConfig, collect
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
 from lerobot_clip_rt.errors import ConfigError, parse_config
-from lerobot_clip_rt.teleop.cli import TeleopConfig, collect
-from lerobot_clip_rt.teleop.recording import episode_directories
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
 METHODS = ("clip_rt", "passive", "action", "zero")
@@ -135,8 +135,8 @@ def _stream(command: list[str], log: Path, total: int | None, desc: str) -> None
 def _subset(source: Path, target: Path, demos_per_task: int) -> None:
     """Link the first ``demos_per_task`` episodes of every task of a collection into ``target``."""
     for episode in episode_directories(source):
-        if int(episode.name.split("_")[1]) < demos_per_task:
-            destination = target / "raw" / episode.parent.name / episode.name
+        if episode_index(episode) < demos_per_task:
+            destination = episode_path(target, episode.parent.name, episode_index(episode))
             destination.parent.mkdir(parents=True, exist_ok=True)
             destination.symlink_to(episode.resolve())
 
@@ -148,7 +148,7 @@ def run_demo(config: DemoConfig) -> dict:
     sta = stages.run(
         "sta",
         lambda d: augment_demos(AugmentConfig(input=teleop, output=d, per_demo=config.sta_per_demo, seed=config.seed,
-                                              observation_size=size)),
+                                              image_size=size)),
         title=f"2/6 stochastic trajectory augmentation, {config.sta_per_demo} per demo",
     )  # fmt: skip
 
@@ -160,10 +160,10 @@ def run_demo(config: DemoConfig) -> dict:
                 for root in inputs:
                     view = folder / "inputs" / root.name
                     for index in (config.tasks.index(t) for t in tasks):
-                        src = root / "raw" / f"task_{index}"
+                        src = task_folder(root, index)
                         if src.exists():
-                            (view / "raw").mkdir(parents=True, exist_ok=True)
-                            (view / "raw" / src.name).symlink_to(src.resolve())
+                            task_folder(view, index).parent.mkdir(parents=True, exist_ok=True)
+                            task_folder(view, index).symlink_to(src.resolve())
                     selected.append(view)
             convert(TeleopConvertConfig(inputs=selected, output=folder / "lerobot", repo_id=f"local/{name}",
                                         image_size=size, overwrite=True))  # fmt: skip
@@ -227,7 +227,7 @@ def teleop_stage(
     return stages.run(
         "teleop",
         lambda d: collect(TeleopConfig(tasks=tasks, episodes=demos_per_task, operator="scripted", output=d, seed=seed,
-                                       observation_size=image_size, distractors=distractors)),
+                                       image_size=image_size, distractors=distractors)),
         title=f"{number} scripted language teleop, {demos_per_task} demos x {len(tasks)} tasks",
     )  # fmt: skip
 

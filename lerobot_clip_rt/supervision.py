@@ -4,7 +4,11 @@ Datasets written by this project carry two columns beside ``action``:
 
 * ``supervision`` (string): what a person or an LLM said at that frame ("move left a lot"),
   or "" where nobody said anything (the policy then draws a fresh paraphrase every time);
-* ``motion_id`` (int64): the primitive id (Appendix B order) of the frame's action, or -1.
+* ``motion_id`` (int64): the index of the frame's action in the dataset's motion vocabulary
+  (the paper's 58 primitives in Appendix B order unless the converter built its own), or -1.
+
+Which vocabulary the ids refer to is saved with the dataset, in ``meta/clip_rt_vocabulary.json``,
+so a policy never looks an id up in the wrong table.
 
 LeRobot's preprocessor drops dataset columns that are not ``observation.*`` or ``action``
 before the policy sees a batch, but it keeps the global frame ``index``. The policy therefore
@@ -19,11 +23,18 @@ from pathlib import Path
 import numpy as np
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
+from lerobot.utils.constants import OBS_IMAGES
 
-from lerobot_clip_rt.vocabulary import NO_MOTION
+from lerobot_clip_rt.vocabulary import NO_MOTION, MotionVocabulary
 
+TASK_KEY = "task"
+"""The instruction column and batch key (LeRobot's datasets, envs and policies use the literal)."""
+IMAGE_KEY = f"{OBS_IMAGES}.image"
+"""The camera key of the project's datasets and env (and of LeRobot's LIBERO env's main camera)."""
 SUPERVISION_KEY = "supervision"
 MOTION_ID_KEY = "motion_id"
+VOCABULARY_FILE = "clip_rt_vocabulary.json"
+"""In a dataset's ``meta/``: the vocabulary (texts and actions, in id order) its motion ids index."""
 
 SUPERVISION_FEATURES = {
     SUPERVISION_KEY: {"dtype": "string", "shape": (1,), "names": None},
@@ -38,6 +49,8 @@ class SupervisionTable:
 
     texts: np.ndarray
     motion_ids: np.ndarray
+    vocabulary: MotionVocabulary | None = None
+    """What the ids index (None for a dataset written without ``meta/clip_rt_vocabulary.json``)."""
 
     @classmethod
     def from_dataset_root(cls, root: str | Path) -> SupervisionTable | None:
@@ -59,7 +72,9 @@ class SupervisionTable:
                 texts[index] = part[SUPERVISION_KEY].fill_null("").to_numpy(zero_copy_only=False)
             if MOTION_ID_KEY in columns:
                 motion_ids[index] = part[MOTION_ID_KEY].fill_null(NO_MOTION).to_numpy()
-        return cls(texts, motion_ids)
+        vocabulary_file = Path(root, "meta", VOCABULARY_FILE)
+        vocabulary = MotionVocabulary.from_json(vocabulary_file) if vocabulary_file.exists() else None
+        return cls(texts, motion_ids, vocabulary)
 
     def lookup(self, index: np.ndarray) -> tuple[list[str], np.ndarray]:
         if index.max(initial=0) >= len(self.texts):

@@ -45,6 +45,10 @@ OPEN_PRIMITIVE = 57
 CLOSE_TYPE = 48
 OPEN_TYPE = 49
 NO_MOTION = -1
+MATCH_TOLERANCE = 2e-4
+"""An action equals a primitive when every component is within this (metres or radians): tight
+enough that a motion the workspace shortened (9.5 cm) is not labelled as the 10 cm primitive, loose
+enough for float32 round trips and the LLM's degrees (radians(5) against the table's 0.0872)."""
 """Label of a step with no dominant motion and no gripper event (dropped for training)."""
 
 GRIPPER_KEEP, GRIPPER_CLOSE, GRIPPER_OPEN = -1.0, 0.0, 1.0
@@ -307,7 +311,7 @@ def supervision_for(action: np.ndarray, rng: random.Random | None = None) -> str
     is None); a free-form amount, such as a sub-centimetre remainder or a motion the workspace
     shortened, gets a plain description that the offline translator reads back to the action.
     """
-    primitive = int(MotionVocabulary.default().match_actions(action[None], atol=2e-4)[0])
+    primitive = int(MotionVocabulary.default().match_actions(action[None])[0])
     if primitive != NO_MOTION:
         return PRIMITIVE_TEXTS[primitive] if rng is None else sample_paraphrase(primitive, rng)
     dim = int(np.argmax(np.abs(action[:7])))
@@ -464,8 +468,11 @@ class MotionVocabulary:
     def __len__(self) -> int:
         return len(self.texts)
 
-    def match_actions(self, actions: np.ndarray, atol: float = 1e-3) -> np.ndarray:
-        """Index of the primitive each action row equals, or NO_MOTION.
+    def match_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Index of the primitive each action row equals (within MATCH_TOLERANCE), or NO_MOTION.
+
+        The one place a frame's ``motion_id`` is derived: converters, translation, STA's
+        supervision and the policy at training time all call it.
 
         For 8D actions the gripper column of a recorded step may hold the absolute gripper
         state instead of the ``keep`` command, so it is ignored for arm motions; an action with
@@ -476,10 +483,10 @@ class MotionVocabulary:
         if actions.ndim != 2 or actions.shape[1] != self.action_dim:
             raise ValueError(f"expected (N, {self.action_dim}) actions, got shape {actions.shape}")
         compare = slice(0, 7) if self.action_dim == 8 else slice(None)
-        close = np.isclose(actions[:, None, compare], self.actions[None, :, compare], atol=atol).all(-1)
+        close = np.isclose(actions[:, None, compare], self.actions[None, :, compare], atol=MATCH_TOLERANCE).all(-1)
         if self.action_dim == 8:
-            arm_still = np.abs(actions[:, :7]).max(axis=1) <= atol
-            table_still = np.abs(self.actions[:, :7]).max(axis=1) <= atol
+            arm_still = np.abs(actions[:, :7]).max(axis=1) <= MATCH_TOLERANCE
+            table_still = np.abs(self.actions[:, :7]).max(axis=1) <= MATCH_TOLERANCE
             close[:, table_still] = False
             gripper = actions[:, 7]
             for idx in np.flatnonzero(table_still):

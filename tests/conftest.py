@@ -11,10 +11,10 @@ import pytest
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from lerobot_clip_rt.supervision import SUPERVISION_FEATURES
+from lerobot_clip_rt.supervision import IMAGE_KEY, SUPERVISION_FEATURES
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS
 
-IMAGE_KEY = "observation.images.image"
+__all__ = ["IMAGE_KEY"]
 TASKS = ("point at the red cup", "push the blue dice")
 
 
@@ -24,7 +24,7 @@ def assert_supervision_says_the_action(supervisions: list[str], actions: list[np
     Positions to the 1 mm the texts are written with, angles to half a degree; the gripper
     command exactly.
     """
-    from lerobot_clip_rt.teleop.translate import OfflineTranslator
+    from lerobot_clip_rt.data.translate import OfflineTranslator
 
     translator = OfflineTranslator()
     assert len(supervisions) == len(actions) > 0
@@ -85,8 +85,8 @@ def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def collected(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Scripted language-teleop demos (2 point, 1 pick) and their STA augmentations."""
-    from lerobot_clip_rt.augmentation import AugmentConfig, augment_demos
-    from lerobot_clip_rt.teleop.cli import TeleopConfig, collect
+    from lerobot_clip_rt.data.augmentation import AugmentConfig, augment_demos
+    from lerobot_clip_rt.data.teleop import TeleopConfig, collect
 
     root = tmp_path_factory.mktemp("collected")
     collect(TeleopConfig(tasks=["point", "pick"], episodes=2, operator="scripted", output=root / "teleop"))

@@ -165,11 +165,11 @@ def test_converts_one_dataset_with_language_supervision(tmp_path):
     assert dataset[0]["task"] == "move blue chip bag near apple"
 
 
-def test_parallel_tasks_and_a_mixture_equal_one_process(tmp_path):
+def test_parallel_jobs_and_a_mixture_equal_one_process(tmp_path):
     inputs = [folder(name) for name in ("viola", "jaco_play", "taco_play")]
     common = {"inputs": inputs, "image_size": 24, "fps": 10, "repo_id": "local/oxe"}
     convert(OxeConvertConfig(output=tmp_path / "one", **common))
-    convert(OxeConvertConfig(output=tmp_path / "three", tasks=3, workers=2, **common))
+    convert(OxeConvertConfig(output=tmp_path / "three", jobs=3, workers=2, **common))
     single, parallel = frames_of(tmp_path / "one"), frames_of(tmp_path / "three")
     assert_same_frames(single, parallel)
     assert "observation.state" not in single[0]  # a mixture's states differ in size and meaning
@@ -188,7 +188,7 @@ def test_the_ray_executor_converts_frame_by_frame_like_the_local_one(tmp_path):
     convert(OxeConvertConfig(output=tmp_path / "local", **common))
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)  # a local Ray instance on this machine
     try:
-        convert(OxeConvertConfig(output=tmp_path / "ray", executor="ray", tasks=2, workers=2, **common))
+        convert(OxeConvertConfig(output=tmp_path / "ray", executor="ray", jobs=2, workers=2, **common))
     finally:
         ray.shutdown()
     assert_same_frames(frames_of(tmp_path / "local"), frames_of(tmp_path / "ray"))
@@ -208,10 +208,10 @@ def test_the_slurm_executor_submits_an_array_job_and_a_dependent_merge(tmp_path,
     )
     (bin_dir / "sbatch").chmod(0o755)
     monkeypatch.setenv("PATH", f"{bin_dir}:{os.environ['PATH']}")
-    config = OxeConvertConfig(inputs=[folder("viola")], output=tmp_path / "out", image_size=24, tasks=2, workers=2,
+    config = OxeConvertConfig(inputs=[folder("viola")], output=tmp_path / "out", image_size=24, jobs=2, workers=2,
                               executor="slurm", slurm_partition="gpu", slurm_time="02:00:00",
                               slurm_cpus_per_task=3)  # fmt: skip
-    assert convert(config) == {"submitted_tasks": 2}
+    assert convert(config) == {"submitted_jobs": 2}
     jobs = [path.read_text() for path in sorted(calls.iterdir())]  # datatrove adds a stats job after each
     (convert_job,) = [job for job in jobs if "#SBATCH --job-name=convert" in job and "launch_pickled" in job]
     (merge_job,) = [job for job in jobs if "#SBATCH --job-name=merge" in job and "launch_pickled" in job]
@@ -226,7 +226,7 @@ def test_a_killed_conversion_resumes_only_unfinished_tasks(tmp_path, capfd):
     shard = source / "viola-train.tfrecord-00001-of-00002"
     intact = shard.read_bytes()
     shard.write_bytes(intact[: len(intact) // 2])  # the second task dies on a truncated shard
-    config = OxeConvertConfig(inputs=[source], output=tmp_path / "out", image_size=24, tasks=2, repo_id="local/oxe")
+    config = OxeConvertConfig(inputs=[source], output=tmp_path / "out", image_size=24, jobs=2, repo_id="local/oxe")
     with pytest.raises(Exception, match="truncated"):
         convert(config)
     assert not config.output.exists()
@@ -313,6 +313,7 @@ def test_dataset_without_a_spec_is_refused_until_a_spec_file_adds_it(tmp_path):
     assert (dataset[0]["oxe_action"][3:6] == 0).all()  # no rotation selector: zeros
 
 
+@pytest.mark.slow  # two-process accelerate training
 def test_pretraining_config_trains_on_two_processes_with_accelerate(tmp_path):
     dataset = tmp_path / "oxe"
     convert(OxeConvertConfig(inputs=[folder("viola"), folder("jaco_play")], output=dataset, image_size=32, fps=10))

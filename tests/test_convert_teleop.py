@@ -15,8 +15,9 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from PIL import Image
 
 from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
-from lerobot_clip_rt.teleop.recording import episode_directories, episode_meta, read_episode
-from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
+from lerobot_clip_rt.data.episodes import episode_directories, episode_meta, read_episode
+from lerobot_clip_rt.supervision import VOCABULARY_FILE
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary
 
 
 def test_converts_collected_and_augmented_episodes(collected, tmp_path):
@@ -44,6 +45,8 @@ def test_converts_collected_and_augmented_episodes(collected, tmp_path):
     assert set(dataset.meta.tasks.index) >= {first_demo[0].instruction}
     motion_ids = np.array([int(dataset[i]["motion_id"]) for i in range(len(dataset))])
     assert (motion_ids >= 0).mean() > 0.9, "scripted and STA steps are primitives"
+    saved = MotionVocabulary.from_json(output / "meta" / VOCABULARY_FILE)  # what the ids index
+    assert saved.texts == PRIMITIVE_TEXTS and np.array_equal(saved.actions, LOOKUP_TABLE)
     frames = [dataset[i] for i in range(len(dataset))]
     assert_supervision_says_the_action([f["supervision"] for f in frames], [f["action"].numpy() for f in frames])
 

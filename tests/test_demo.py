@@ -5,9 +5,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from lerobot_clip_rt.demo import DemoConfig, run_demo
 from lerobot_clip_rt.envs.tasks import TASKS
 from lerobot_clip_rt.pretrain import PretrainConfig, pretrain
+
+pytestmark = pytest.mark.slow  # end to end: collection, STA, conversion, lerobot-train, lerobot-eval
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 

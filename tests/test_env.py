@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
+import os
 import random
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 from scipy.spatial.transform import Rotation
 
+from lerobot_clip_rt.data.operator import ScriptedOperator
+from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.envs import ClipRTTabletopEnv
 from lerobot_clip_rt.envs.robot import HOME_ROTATION, WORKSPACE_HIGH
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import TASKS
-from lerobot_clip_rt.teleop.operator import ScriptedOperator
-from lerobot_clip_rt.teleop.translate import OfflineTranslator
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS
 
 
@@ -151,3 +154,19 @@ def test_episode_length_from_the_lerobot_env_config_reaches_the_env():
         _, _, terminated, truncated, _ = vector_env.step(away)
         assert not terminated[0] and truncated[0] == (step == 23), step
     vector_env.close()
+
+
+def test_importing_the_plugin_registers_names_only(tmp_path):
+    """LeRobot imports the plugin for every command: no MuJoCo, no MUJOCO_GL, no files written."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
+    env.update(LIBERO_CONFIG_PATH=str(tmp_path / "libero"), XDG_CACHE_HOME=str(tmp_path / "cache"))
+    code = (
+        "import os, sys, gymnasium, lerobot_policy_clip_rt\n"
+        "from lerobot.envs.configs import EnvConfig\n"
+        "print('mujoco' in sys.modules, os.environ.get('MUJOCO_GL'), 'clip_rt_tabletop/pick' in gymnasium.registry,"
+        " 'clip_rt_tabletop' in EnvConfig.get_known_choices())"
+    )
+    run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert run.stdout.split() == ["False", "None", "True", "True"]
+    assert not any(tmp_path.iterdir())

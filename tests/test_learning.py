@@ -8,11 +8,12 @@ import numpy as np
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 
+from lerobot_clip_rt.data.operator import scripted_frames
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
-from lerobot_clip_rt.policies.clip_rt import ClipImageProcessorStep, ClipRTConfig, ClipRTPolicy
+from lerobot_clip_rt.policies.clip_rt import ClipRTConfig, ClipRTPolicy
 from lerobot_clip_rt.policies.clip_rt.processor_clip_rt import make_clip_rt_pre_post_processors
+from lerobot_clip_rt.policies.common import ClipImageProcessorStep
 from lerobot_clip_rt.supervision import SupervisionTable
-from lerobot_clip_rt.teleop.operator import scripted_frames
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
 IMAGE_KEY = "observation.images.image"

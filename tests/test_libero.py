@@ -18,10 +18,11 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies import make_pre_post_processors
 
-from lerobot_clip_rt.converters.libero import VOCABULARY_NAME, LiberoConvertConfig, convert, noop_mask
+from lerobot_clip_rt.converters.libero import LiberoConvertConfig, convert, noop_mask
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 from lerobot_clip_rt.policies.clip_rt_plus.configuration_clip_rt_plus import ClipRTPlusConfig
 from lerobot_clip_rt.policies.clip_rt_plus.modeling_clip_rt_plus import ClipRTPlusPolicy
+from lerobot_clip_rt.supervision import VOCABULARY_FILE
 from lerobot_clip_rt.vocabulary import MotionVocabulary
 
 FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "libero_hdf5"
@@ -119,6 +120,7 @@ def _batched(tree):
     return torch.as_tensor(np.asarray(tree)[None])
 
 
+@pytest.mark.slow  # lerobot-train / lerobot-eval on LIBERO
 @has_fixtures
 def test_discretised_variant_has_language_labels_and_reports_l1(tmp_path):
     errors = {}
@@ -130,7 +132,7 @@ def test_discretised_variant_has_language_labels_and_reports_l1(tmp_path):
         errors[k] = counts["l1_to_original"]
         dataset = frames_of(output, "local/k")
         assert dataset[0]["observation.images.image2"].shape == (3, size or 128, size or 128)
-        vocabulary = MotionVocabulary.from_json(output / "meta" / VOCABULARY_NAME)
+        vocabulary = MotionVocabulary.from_json(output / "meta" / VOCABULARY_FILE)
         assert len(vocabulary) == counts["vocabulary"]
         actions = np.stack([dataset[i]["action"].numpy() for i in range(len(dataset))])
         assert all(len(np.unique(actions[:, axis])) <= k for axis in range(7))
@@ -145,7 +147,7 @@ def test_discretised_variant_has_language_labels_and_reports_l1(tmp_path):
     train = tmp_path / "train"
     run = subprocess.run(
         [str(BIN / "lerobot-train"), "--policy.type=clip_rt", "--policy.clip_model=clip-rt-tiny",
-         f"--policy.primitives_path={tmp_path / 'k16' / 'meta' / VOCABULARY_NAME}", "--policy.device=cpu",
+         f"--policy.primitives_path={tmp_path / 'k16' / 'meta' / VOCABULARY_FILE}", "--policy.device=cpu",
          "--policy.push_to_hub=false", "--dataset.repo_id=local/k", f"--dataset.root={tmp_path / 'k16'}",
          "--dataset.use_imagenet_stats=false", "--steps=2", "--batch_size=4", "--num_workers=0", "--save_freq=2",
          f"--output_dir={train}"],
@@ -221,6 +223,7 @@ def test_clip_rt_plus_l1_loss_ignores_steps_past_the_episode_end():
     assert policy.backbone.clip.visual.conv1.weight.grad.abs().sum() > 0  # full fine-tuning
 
 
+@pytest.mark.slow  # lerobot-train / lerobot-eval on LIBERO
 @has_fixtures
 @has_libero
 def test_smoke_convert_train_clip_rt_plus_and_lerobot_eval_libero_offline(tmp_path):
@@ -236,7 +239,10 @@ def test_smoke_convert_train_clip_rt_plus_and_lerobot_eval_libero_offline(tmp_pa
     assert run.returncode == 0, run.stderr[-3000:]
     checkpoint = train / "checkpoints" / "000003" / "pretrained_model"
     assert json.loads((checkpoint / "config.json").read_text())["type"] == "clip_rt_plus"
-    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
+    # A machine where LIBERO was never set up: the plugin prepares it when lerobot-eval makes the env.
+    libero_config = tmp_path / "libero_config" / "config.yaml"
+    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "LIBERO_CONFIG_PATH": str(libero_config.parent),
+           "XDG_CACHE_HOME": str(tmp_path / "cache")}  # fmt: skip
     run = subprocess.run(
         [str(BIN / "lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=libero", "--env.task=libero_spatial",
          "--env.task_ids=[2]", "--env.episode_length=10", "--env.observation_height=128",
@@ -247,3 +253,23 @@ def test_smoke_convert_train_clip_rt_plus_and_lerobot_eval_libero_offline(tmp_pa
     assert run.returncode == 0, run.stderr[-3000:]
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 1
+    assert "init_states" in libero_config.read_text()
+
+
+@has_libero
+def test_offline_libero_is_prepared_when_lerobot_first_makes_a_libero_env_not_at_import(tmp_path):
+    config = tmp_path / "libero_config" / "config.yaml"
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
+    env.update(LIBERO_CONFIG_PATH=str(config.parent), XDG_CACHE_HOME=str(tmp_path / "cache"))
+    code = (
+        "import os, pathlib, sys, lerobot_policy_clip_rt\n"
+        f"config = pathlib.Path({str(config)!r})\n"
+        "print(config.exists(), os.environ.get('MUJOCO_GL'))\n"
+        "import lerobot.envs.libero\n"  # what LeRobot's LiberoEnv.create_envs imports first
+        "print(config.exists(), os.environ.get('MUJOCO_GL'))"
+    )
+    run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert run.stdout.split() == ["False", "None", "True", "egl"]
+    exported = sorted((tmp_path / "cache").glob("lerobot_clip_rt/libero_init/*/*.pruned_init"))
+    assert exported and f"init_states: {exported[0].parent.parent}" in config.read_text()

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # builds the wheel into a fresh venv and runs its commands
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -52,7 +54,7 @@ def test_the_wheel_ships_its_configs_and_runs_its_commands(wheel_venv, tmp_path)
     assert demo_help.returncode == 0 and "--demos_per_task" in demo_help.stdout, demo_help.stderr[-2000:]
 
     collect = _run(wheel_venv, "clip-rt-teleop", "--tasks=[point]", "--episodes=1", "--operator=scripted",
-                   f"--output={tmp_path / 'teleop'}", "--observation_size=32", cwd=tmp_path)  # fmt: skip
+                   f"--output={tmp_path / 'teleop'}", "--image_size=32", cwd=tmp_path)  # fmt: skip
     assert collect.returncode == 0, collect.stderr[-2000:]
     convert = _run(wheel_venv, "clip-rt-convert", "teleop", f"--inputs=[{tmp_path / 'teleop'}]",
                    f"--output={tmp_path / 'dataset'}", cwd=tmp_path)  # fmt: skip

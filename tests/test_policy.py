@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+import shutil
 
 import numpy as np
 import open_clip
@@ -16,6 +17,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot_clip_rt import ClipRTConfig
 from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
+from lerobot_clip_rt.supervision import VOCABULARY_FILE
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary, phrase_to_primitive
 
 
@@ -118,6 +120,18 @@ def test_custom_primitives_at_inference_without_retraining(trained, tmp_path):
         assert policy.score_primitives(_batch(dataset, [0], preprocessor)).shape == (1, 2)
     finally:
         policy.set_vocabulary(MotionVocabulary.default())
+
+
+def test_refuses_primitives_other_than_those_the_dataset_ids_index(tiny_dataset, tmp_path):
+    root = shutil.copytree(tiny_dataset, tmp_path / "tiny")
+    own_file = root / "meta" / VOCABULARY_FILE
+    MotionVocabulary(("push it", "pull it"), np.eye(2, 8, dtype=np.float32)).to_json(own_file)
+    meta = LeRobotDataset("local/clip_rt_tiny", root=root).meta
+    with pytest.raises(ConfigError, match=f"--policy.primitives_path={own_file}"):
+        make_policy(ClipRTConfig(clip_model="clip-rt-tiny", device="cpu"), ds_meta=meta)
+    matching = ClipRTConfig(clip_model="clip-rt-tiny", device="cpu", primitives_path=str(own_file))
+    policy = make_policy(matching, ds_meta=meta)
+    assert policy.vocabulary.texts == ("push it", "pull it")
 
 
 def test_seven_dim_env_gets_folded_actions_with_tracked_gripper():

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import assert_supervision_says_the_action
 
-from lerobot_clip_rt.augmentation import (
+from lerobot_clip_rt.data.augmentation import (
     AugmentConfig,
     augment,
     augment_demos,
@@ -16,7 +16,7 @@ from lerobot_clip_rt.augmentation import (
     segment_bounds,
     segment_sums,
 )
-from lerobot_clip_rt.teleop.recording import episode_directories, episode_meta, read_episode
+from lerobot_clip_rt.data.episodes import episode_directories, episode_meta, read_episode
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary, supervision_for
 
 

@@ -17,6 +17,8 @@ from lerobot.policies.factory import make_pre_post_processors
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
+pytestmark = pytest.mark.slow  # lerobot-train and lerobot-eval as subprocesses
+
 BIN = Path(sys.executable).parent
 
 

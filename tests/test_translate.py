@@ -10,13 +10,13 @@ import pytest
 from llm_server import chat_server
 
 from lerobot_clip_rt import vocabulary as v
-from lerobot_clip_rt.teleop.translate import (
-    LLMConfig,
+from lerobot_clip_rt.data.translate import (
     LLMTranslator,
     OfflineTranslator,
     TranslationError,
     validate_action,
 )
+from lerobot_clip_rt.llm import LLMConfig
 
 
 def test_offline_translator_understands_every_generated_phrasing():

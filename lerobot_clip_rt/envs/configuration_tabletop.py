@@ -6,10 +6,12 @@ from dataclasses import dataclass, field
 
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_clip_rt.envs.tabletop import STATE_DIM
+from lerobot_clip_rt.envs.scene import STATE_DIM
 from lerobot_clip_rt.envs.tasks import TASKS
 from lerobot_clip_rt.errors import ConfigError
+from lerobot_clip_rt.supervision import IMAGE_KEY
 
 GYM_NAMESPACE = "clip_rt_tabletop"
 
@@ -33,9 +35,9 @@ class ClipRTTabletopEnv(EnvConfig):
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(
         default_factory=lambda: {
-            "action": "action",
-            "agent_pos": "observation.state",
-            "pixels/image": "observation.images.image",
+            ACTION: ACTION,
+            "agent_pos": OBS_STATE,
+            "pixels/image": IMAGE_KEY,
         }
     )
 
@@ -43,7 +45,7 @@ class ClipRTTabletopEnv(EnvConfig):
         if self.task not in TASKS:
             raise ConfigError(f"unknown tabletop task '{self.task}' (--env.task); choose one of {', '.join(TASKS)}")
         self.features = {
-            "action": PolicyFeature(type=FeatureType.ACTION, shape=(8,)),
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(8,)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIM,)),
             "pixels/image": PolicyFeature(
                 type=FeatureType.VISUAL, shape=(self.observation_height, self.observation_width, 3)

@@ -10,22 +10,20 @@ home pose as a rotation vector (3) and the gripper state (1 open, 0 closed).
 
 from __future__ import annotations
 
-import weakref
 from collections.abc import Callable
 from typing import Any, ClassVar
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 from gymnasium import spaces
 from scipy.spatial.transform import Rotation
 
 from lerobot_clip_rt.envs.robot import HOME_ROTATION, TabletopRobot
+from lerobot_clip_rt.envs.scene import STATE_DIM
 from lerobot_clip_rt.envs.tasks import TASKS, Episode
 
 ACTION_LOW = np.array([-0.2, -0.2, -0.2, -1.5708, -1.5708, -1.5708, -1.5708, -1.0], dtype=np.float32)
 ACTION_HIGH = np.array([0.2, 0.2, 0.2, 1.5708, 1.5708, 1.5708, 1.5708, 1.0], dtype=np.float32)
-STATE_DIM = 7
 
 
 class TabletopEnv(gym.Env):
@@ -56,10 +54,6 @@ class TabletopEnv(gym.Env):
         self.robot = TabletopRobot(
             max(observation_width, visualization_width), max(observation_height, visualization_height)
         )
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
-        # Closed at the latest when the interpreter exits, while EGL can still free them; left to
-        # Renderer.__del__ they end a failed command with "Exception ignored ... EGLError" noise.
-        weakref.finalize(self, _close_renderers, self._renderers)
         self.episode: Episode | None = None
         self.steps = 0
         self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
@@ -107,26 +101,19 @@ class TabletopEnv(gym.Env):
         return self.episode_length
 
     def render(self) -> np.ndarray:
-        return self._camera(self._render_size)
+        return self.robot.camera_image(self._render_size)
 
     def camera_image(self) -> np.ndarray:
         """The observation camera's current image (H, W, 3) uint8."""
-        return self._camera(self._size)
+        return self.robot.camera_image(self._size)
 
     def close(self) -> None:
-        _close_renderers(self._renderers)
+        self.robot.close()
 
     # ------------------------------------------------------------------------------ internals
 
     def _others(self) -> list[str]:
         return [b for b in self.episode.colors if b != self.episode.target]
-
-    def _camera(self, size: tuple[int, int]) -> np.ndarray:
-        if size not in self._renderers:
-            self._renderers[size] = mujoco.Renderer(self.robot.model, *size)
-        renderer = self._renderers[size]
-        renderer.update_scene(self.robot.data, camera="front")
-        return renderer.render().copy()
 
     def joints(self) -> np.ndarray:
         return self.robot.data.qpos[self.robot.arm_qpos].copy()
@@ -148,12 +135,6 @@ class TabletopEnv(gym.Env):
             "reached_error": reached_error,
             "grasped": self.robot.attached or "",
         }
-
-
-def _close_renderers(renderers: dict[tuple[int, int], mujoco.Renderer]) -> None:
-    for renderer in renderers.values():
-        renderer.close()
-    renderers.clear()
 
 
 def count_successes(

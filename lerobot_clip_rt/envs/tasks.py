@@ -8,10 +8,11 @@ phrased like the paper's ("point at the yellow cup", "push the red dice to the b
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lerobot_clip_rt.envs.robot import (
+from lerobot_clip_rt.envs.scene import (
     CUP_HALF_HEIGHT,
     CUPS,
     DICE,
@@ -20,8 +21,10 @@ from lerobot_clip_rt.envs.robot import (
     PLATE_HALF_HEIGHT,
     PLATE_RADIUS,
     PLATES,
-    TabletopRobot,
 )
+
+if TYPE_CHECKING:  # the tasks only call the robot they are given; no MuJoCo import for their names
+    from lerobot_clip_rt.envs.robot import TabletopRobot
 
 COLORS = {
     "red": (0.85, 0.12, 0.1, 1),

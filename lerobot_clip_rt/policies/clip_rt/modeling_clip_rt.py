@@ -15,14 +15,14 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn.functional as F
-from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION
 from torch import Tensor
-from torchvision.transforms import v2
 
-from lerobot_clip_rt.backbone import ClipBackbone
+from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.loss import contrastive_imitation_loss, gather_batches, motion_keys_from, pairwise_logits
-from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipBackboneConfig, ClipRTConfig
-from lerobot_clip_rt.supervision import SupervisionTable
+from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipRTConfig
+from lerobot_clip_rt.policies.common.modeling_clip_backbone import ClipBackbonePolicy
+from lerobot_clip_rt.supervision import VOCABULARY_FILE, SupervisionTable
 from lerobot_clip_rt.vocabulary import (
     GRIPPER_KEEP,
     NO_MOTION,
@@ -31,65 +31,8 @@ from lerobot_clip_rt.vocabulary import (
     sample_paraphrase,
 )
 
-ACTION = "action"
-TASK = "task"
 INDEX = "index"
-
-
-class ClipBackbonePolicy(PreTrainedPolicy):
-    """What CLIP-RT and CLIP-RT+ share: the open_clip backbone, its image and instruction
-    embeddings, the training crop, loading without the original weights, and the optimiser groups."""
-
-    config_class = ClipBackboneConfig  # a base: only its subclasses are registered policies
-    name = "clip_backbone"
-
-    def __init__(
-        self, config: ClipBackboneConfig, load_backbone_weights: bool = True, logit_bias_init: float | None = None
-    ):
-        super().__init__(config)
-        config.validate_features()
-        self.config = config
-        self.backbone = ClipBackbone(
-            config.clip_model,
-            config.clip_pretrained,
-            config.instruction_prompt,
-            load_weights=load_backbone_weights,
-            logit_bias_init=logit_bias_init,
-        )
-        if config.freeze_token_embedding:
-            self.backbone.clip.token_embedding.requires_grad_(False)
-        image_size = self.backbone.clip.visual.image_size
-        self._train_crop = v2.RandomResizedCrop(image_size, scale=config.train_crop_scale, antialias=True)
-
-    @classmethod
-    def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config=None, **kwargs: Any):
-        """Load a saved policy; the backbone is built without fetching its original weights."""
-        return super().from_pretrained(pretrained_name_or_path, config=config, load_backbone_weights=False, **kwargs)
-
-    def get_optim_params(self) -> list[dict[str, Any]]:
-        """No weight decay on norms, biases and the logit scale/bias (as the authors train)."""
-        decay, no_decay = [], []
-        for name, param in self.named_parameters():
-            if not param.requires_grad:
-                continue
-            exempt = param.ndim < 2 or "logit_" in name or ".ln" in name or "bias" in name
-            (no_decay if exempt else decay).append(param)
-        return [{"params": decay}, {"params": no_decay, "weight_decay": 0.0}]
-
-    def embed(self, batch: dict[str, Any], for_loss: bool) -> tuple[Tensor, Tensor]:
-        """Raw image and instruction embeddings (B, D) each.
-
-        For a loss the instructions are encoded with gradients (and the text cache dropped:
-        the weights are about to change), and images are cropped in training mode; otherwise
-        each instruction's embedding comes from the backbone's cache.
-        """
-        images = batch[self.config.camera_key]
-        if not for_loss:
-            return self.backbone.encode_image(images), self.backbone.cached_instructions(_tasks(batch))
-        self.backbone.invalidate_cache()
-        if self.training:
-            images = torch.stack([self._train_crop(image) for image in images])
-        return self.backbone.encode_image(images), self.backbone.encode_instructions(_tasks(batch))
+"""The global frame index LeRobot keeps in every training batch (the supervision table's key)."""
 
 
 class ClipRTPolicy(ClipBackbonePolicy):
@@ -114,7 +57,20 @@ class ClipRTPolicy(ClipBackbonePolicy):
         self.set_vocabulary(
             MotionVocabulary.from_json(config.primitives_path) if config.primitives_path else MotionVocabulary.default()
         )
+        if self.supervision is not None:
+            self._check_dataset_vocabulary(self.supervision.vocabulary, dataset_meta.root)
         self.reset()
+
+    def _check_dataset_vocabulary(self, dataset_vocabulary: MotionVocabulary | None, root: Any) -> None:
+        """Refuse to train when the dataset's motion ids index another vocabulary than the policy's."""
+        if dataset_vocabulary is None or dataset_vocabulary.texts == self.vocabulary.texts:
+            return
+        file = Path(root) / "meta" / VOCABULARY_FILE
+        chosen = self.config.primitives_path or "the paper's 58 primitives"
+        raise ConfigError(
+            f"the dataset's motion ids index the {len(dataset_vocabulary)} primitives of {file}, but the policy "
+            f"scores {len(self.vocabulary)} from {chosen}: pass --policy.primitives_path={file}"
+        )
 
     # ------------------------------------------------------------------------------ vocabulary
 
@@ -246,10 +202,3 @@ class ClipRTPolicy(ClipBackbonePolicy):
     def select_action(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
         """(B, action_dim): the lookup action of the best-scoring primitive."""
         return self.actions_of(self.score_primitives(batch).argmax(dim=1))
-
-
-def _tasks(batch: dict[str, Any]) -> list[str]:
-    if TASK not in batch:
-        raise KeyError("the batch has no 'task': CLIP-RT needs the instruction (set the env's task_description)")
-    tasks = batch[TASK]
-    return [tasks] if isinstance(tasks, str) else list(tasks)

@@ -1,87 +1,21 @@
 """Pre- and post-processing for CLIP-RT.
 
 LeRobot's default steps (rename, batch, device, normaliser; unnormaliser, cpu) keep their
-registry names so ``lerobot-train`` and ``lerobot-eval`` overrides find them. One step is
-added: the camera image goes through open_clip's own preprocessing for the chosen model
-(resize, centre crop, CLIP mean/std), and the normaliser leaves images alone
-(``normalization_mapping`` is IDENTITY), so LeRobot's ImageNet-stats default never applies.
+registry names so ``lerobot-train`` and ``lerobot-eval`` overrides find them; the camera image
+goes through open_clip's preprocessing (``ClipImageProcessorStep``). Actions need no
+normalisation: the policy emits lookup-table actions in the dataset's own units.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import torch
-import torchvision.transforms.v2.functional as TF
-from lerobot.configs.types import PipelineFeatureType, PolicyFeature
-from lerobot.processor import (
-    ObservationProcessorStep,
-    PolicyAction,
-    PolicyProcessorPipeline,
-    ProcessorStepRegistry,
-)
+from lerobot.processor import PolicyAction, PolicyProcessorPipeline
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
 
-from lerobot_clip_rt.backbone import image_preprocess_config
 from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipRTConfig
-
-_INTERPOLATION = {"bicubic": TF.InterpolationMode.BICUBIC, "bilinear": TF.InterpolationMode.BILINEAR}
-
-
-@ProcessorStepRegistry.register(name="clip_rt_image_processor")
-@dataclass
-class ClipImageProcessorStep(ObservationProcessorStep):
-    """open_clip's eval preprocessing on a batch of float images in [0, 1], (B, 3, H, W)."""
-
-    image_key: str
-    size: int
-    mean: tuple[float, float, float]
-    std: tuple[float, float, float]
-    interpolation: str = "bicubic"
-    resize_mode: str = "shortest"
-
-    def __post_init__(self) -> None:
-        if self.resize_mode not in ("shortest", "squash"):
-            raise ValueError(f"unsupported open_clip resize_mode '{self.resize_mode}' (shortest or squash)")
-        if self.interpolation not in _INTERPOLATION:
-            raise ValueError(f"unsupported interpolation '{self.interpolation}' ({', '.join(_INTERPOLATION)})")
-
-    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
-        if self.image_key not in observation:
-            raise KeyError(f"camera '{self.image_key}' missing from the observation: {sorted(observation)}")
-        image = observation[self.image_key]
-        mode = _INTERPOLATION[self.interpolation]
-        if self.resize_mode == "squash":
-            image = TF.resize(image, [self.size, self.size], interpolation=mode, antialias=True)
-        else:
-            image = TF.resize(image, self.size, interpolation=mode, antialias=True)
-            image = TF.center_crop(image, [self.size, self.size])
-        mean = torch.tensor(self.mean, dtype=image.dtype, device=image.device).view(-1, 1, 1)
-        std = torch.tensor(self.std, dtype=image.dtype, device=image.device).view(-1, 1, 1)
-        observation[self.image_key] = (image.clamp(0, 1) - mean) / std
-        return observation
-
-    def get_config(self) -> dict[str, Any]:
-        return {
-            "image_key": self.image_key,
-            "size": self.size,
-            "mean": list(self.mean),
-            "std": list(self.std),
-            "interpolation": self.interpolation,
-            "resize_mode": self.resize_mode,
-        }
-
-    def transform_features(
-        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
-    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
-        observation = features.get(PipelineFeatureType.OBSERVATION, {})
-        if self.image_key in observation:
-            feature = observation[self.image_key]
-            observation[self.image_key] = PolicyFeature(
-                type=feature.type, shape=(feature.shape[0], self.size, self.size)
-            )
-        return features
+from lerobot_clip_rt.policies.common.processor_clip_backbone import clip_image_step
 
 
 def make_clip_rt_pre_post_processors(
@@ -92,17 +26,9 @@ def make_clip_rt_pre_post_processors(
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
     """Rename -> batch -> device -> CLIP image preprocessing -> normaliser; unnormaliser -> cpu."""
-    preprocess = image_preprocess_config(config.clip_model, config.clip_pretrained)
     steps = make_default_policy_processor_steps(config, dataset_stats)
-    clip_image = ClipImageProcessorStep(
-        image_key=config.camera_key,
-        size=int(preprocess.size if isinstance(preprocess.size, int) else preprocess.size[0]),
-        mean=tuple(preprocess.mean),
-        std=tuple(preprocess.std),
-        interpolation=preprocess.interpolation,
-        resize_mode=preprocess.resize_mode,
-    )
     return make_policy_processor_pipelines(
-        input_steps=[steps.rename_observations, steps.add_batch_dim, steps.to_device, clip_image, steps.normalize],
+        input_steps=[steps.rename_observations, steps.add_batch_dim, steps.to_device, clip_image_step(config),
+                     steps.normalize],
         output_steps=[steps.unnormalize, steps.to_cpu],
-    )
+    )  # fmt: skip

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from lerobot.configs.policies import PreTrainedConfig
 
 from lerobot_clip_rt.errors import ConfigError
-from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipBackboneConfig
+from lerobot_clip_rt.policies.common.configuration_clip_backbone import ClipBackboneConfig
 
 
 @PreTrainedConfig.register_subclass("clip_rt_plus")

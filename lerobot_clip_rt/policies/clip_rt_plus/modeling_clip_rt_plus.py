@@ -7,11 +7,12 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
+from lerobot.utils.constants import ACTION
 from torch import Tensor
 
 from lerobot_clip_rt.decoder import ActionDecoder, text_tower_shape
-from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ACTION, ClipBackbonePolicy
 from lerobot_clip_rt.policies.clip_rt_plus.configuration_clip_rt_plus import ClipRTPlusConfig
+from lerobot_clip_rt.policies.common.modeling_clip_backbone import ClipBackbonePolicy
 
 ACTION_IS_PAD = "action_is_pad"
 

@@ -8,9 +8,9 @@ from typing import Protocol
 
 import numpy as np
 
+from lerobot_clip_rt.data.episodes import DONE, HELP
+from lerobot_clip_rt.data.translate import Translation, TranslationError
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
-from lerobot_clip_rt.teleop.recording import DONE, HELP
-from lerobot_clip_rt.teleop.translate import Translation, TranslationError
 from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, MotionVocabulary, supervision_for
 
 

@@ -26,16 +26,18 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from lerobot_clip_rt.envs.tabletop import TabletopEnv
-from lerobot_clip_rt.errors import parse_config
-from lerobot_clip_rt.teleop.recording import (
+from lerobot_clip_rt.data.episodes import (
     EPISODE_META,
     EpisodeWriter,
     complete_episode_directories,
+    episode_index,
     episode_meta,
+    episode_path,
     read_episode,
 )
-from lerobot_clip_rt.teleop.session import step_and_record
+from lerobot_clip_rt.data.session import step_and_record
+from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.errors import parse_config
 from lerobot_clip_rt.vocabulary import (
     GRIPPER_KEEP,
     ROTATION_STEPS_RAD,
@@ -212,7 +214,7 @@ class AugmentConfig:
     # Seeds the sampled steps and deviations.
     seed: int = 0
     # Camera image size (square) that is recorded.
-    observation_size: int = 128
+    image_size: int = 128
 
 
 def augment_demos(config: AugmentConfig) -> dict[str, int]:
@@ -254,15 +256,13 @@ def _augment_demo(
     actions = np.stack([s.action for s in read_episode(directory)])
     task, distractors = meta["task"], meta.get("distractors")
     if (task, distractors) not in envs:
-        size = config.observation_size
+        size = config.image_size
         envs[task, distractors] = TabletopEnv(
             task, observation_width=size, observation_height=size, episode_length=10_000, distractors=distractors
         )
     counts["demos"] += 1
     for k in range(config.per_demo):
-        target = (
-            config.output / "raw" / directory.parent.name / f"episode_{_demo_index(directory) * config.per_demo + k}"
-        )
+        target = episode_path(config.output, directory.parent.name, episode_index(directory) * config.per_demo + k)
         if target.exists() and episode_meta(target).get("complete"):
             counts["kept"] += 1
             counts["existed"] += 1
@@ -285,10 +285,6 @@ def _augment_demo(
         writer.finish(steps=report.recorded)
         counts["kept"] += 1
         counts["frames"] += report.recorded
-
-
-def _demo_index(directory: Path) -> int:
-    return int(directory.name.split("_")[1])
 
 
 def main() -> None:

@@ -13,7 +13,6 @@ folder (``raw/task_<i>``, the authors' layout) names its task in ``task.json``.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import random
@@ -25,13 +24,20 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
+from lerobot_clip_rt.data.episodes import (
+    EpisodeWriter,
+    claim_task_folder,
+    count_complete,
+    next_free_episode,
+    task_folder,
+)
+from lerobot_clip_rt.data.operator import ScriptedOperator
+from lerobot_clip_rt.data.session import EpisodeOutcome, Translator, run_episode
+from lerobot_clip_rt.data.translate import LLMTranslator, OfflineTranslator
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import TASKS
 from lerobot_clip_rt.errors import ConfigError, parse_config
-from lerobot_clip_rt.teleop.operator import ScriptedOperator
-from lerobot_clip_rt.teleop.recording import TASK_META, EpisodeWriter, episode_meta
-from lerobot_clip_rt.teleop.session import EpisodeOutcome, Translator, run_episode
-from lerobot_clip_rt.teleop.translate import LLMConfig, LLMTranslator, OfflineTranslator
+from lerobot_clip_rt.llm import LLMConfig
 
 
 @dataclass
@@ -48,7 +54,7 @@ class TeleopConfig:
     # Scene seeds of task i start at seed * 100000 + i * 10000.
     seed: int = 0
     # Camera image size (square) that is recorded.
-    observation_size: int = 128
+    image_size: int = 128
     # Extra objects besides the ones the task needs; None uses the task's default.
     distractors: int | None = None
     # Scripted collection gives up on a task after this many failed episodes in a row.
@@ -110,17 +116,16 @@ def collect(config: TeleopConfig) -> dict[str, dict[str, int]]:
     translator = make_translator(config)
     report: dict[str, dict[str, int]] = {}
     for task_index, task in enumerate(config.tasks):
-        size = config.observation_size
+        size = config.image_size
         env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors)
-        task_dir = config.output / "raw" / f"task_{task_index}"
-        _claim_task_folder(task_dir, task)
-        done = _complete_episodes(task_dir)
+        folder = claim_task_folder(config.output, task_index, task)
+        done = count_complete(folder)
         stats = {"kept": done, "existed": done, "failed": 0}
         seed = config.seed * 100_000 + task_index * 10_000 + done
         progress = tqdm(total=config.episodes, initial=done, desc=f"teleop {task}", unit="episode")
         failures_in_a_row = 0
         while stats["kept"] < config.episodes:
-            directory = _free_episode_dir(task_dir)
+            directory = next_free_episode(folder)
             env.reset(seed=seed)
             meta = {"task": task, "seed": seed, "distractors": config.distractors, "instruction": env.task_description}
             writer = EpisodeWriter(directory, meta)
@@ -162,29 +167,6 @@ def _run(
     return run_episode(env, console.say, translator, writer, console.tell, max_utterances=10_000)
 
 
-def _claim_task_folder(task_dir: Path, task: str) -> None:
-    """``task_<i>`` (the authors' folder name) records which task it holds in ``task.json``."""
-    meta = task_dir / TASK_META
-    if meta.exists():
-        recorded = json.loads(meta.read_text())["task"]
-        if recorded != task:
-            raise ConfigError(f"{task_dir} holds '{recorded}' episodes, not '{task}': keep --tasks in the same order "
-                              "when resuming, or use another --output")  # fmt: skip
-        return
-    task_dir.mkdir(parents=True, exist_ok=True)
-    meta.write_text(json.dumps({"task": task}))
-
-
-def _complete_episodes(task_dir: Path) -> int:
-    return sum(1 for d in task_dir.glob("episode_*") if d.is_dir() and episode_meta(d).get("complete"))
-
-
-def _free_episode_dir(task_dir: Path) -> Path:
-    taken = {int(d.name.split("_")[1]) for d in task_dir.glob("episode_*")}
-    index = next(i for i in range(len(taken) + 1) if i not in taken)
-    return task_dir / f"episode_{index}"
-
-
 def main() -> None:
     config = parse_config(TeleopConfig)
     logging.basicConfig(level=logging.INFO)
@@ -195,5 +177,5 @@ def main() -> None:
               "(rerun to continue)")  # fmt: skip
         return
     for task, stats in report.items():
-        print(f"{task} ({config.output / 'raw'}/task_{config.tasks.index(task)}): {stats['existed']} existed, "
+        print(f"{task} ({task_folder(config.output, config.tasks.index(task))}): {stats['existed']} existed, "
               f"{stats['kept'] - stats['existed']} new, {stats['failed']} failed attempts discarded")  # fmt: skip

@@ -15,14 +15,13 @@ quantity at a time as in the lookup table, within 20 cm / 90 degrees, and not em
 from __future__ import annotations
 
 import json
-import logging
 import math
-import os
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from lerobot_clip_rt.llm import ChatClient, LLMConfig, LLMError
 from lerobot_clip_rt.vocabulary import (
     GRIPPER_CLOSE,
     GRIPPER_KEEP,
@@ -65,7 +64,7 @@ def validate_action(action: np.ndarray, text: str) -> Translation:
         raise TranslationError(f"'{text}': at most {MAX_TRANSLATION_M * 100:.0f} cm per step")
     if np.abs(action[3:7]).max() > MAX_ROTATION_RAD:
         raise TranslationError(f"'{text}': at most {max(ROTATION_STEPS_DEG)} degrees per step")
-    primitive = int(MotionVocabulary.default().match_actions(action[None], atol=2e-4)[0])
+    primitive = int(MotionVocabulary.default().match_actions(action[None])[0])
     return Translation(text=text, action=action, primitive_id=primitive)
 
 
@@ -239,51 +238,17 @@ close the gripper: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0]
 _LIST = re.compile(r"\[[^\[\]]*\]")
 
 
-@dataclass
-class LLMConfig:
-    """An OpenAI-compatible chat endpoint. The key is read from the environment by default."""
-
-    # Endpoint (default $OPENAI_BASE_URL or OpenAI's).
-    base_url: str = field(default_factory=lambda: os.environ.get("OPENAI_BASE_URL", "https://api.openai.com/v1"))
-    # Model name (default $CLIP_RT_LLM_MODEL or gpt-4o).
-    model: str = field(default_factory=lambda: os.environ.get("CLIP_RT_LLM_MODEL", "gpt-4o"))
-    # None reads $OPENAI_API_KEY.
-    api_key: str | None = field(default=None, repr=False)
-    # Seconds to wait for a reply.
-    timeout_s: float = 20.0
-
-    def resolved_key(self) -> str:
-        return self.api_key or os.environ.get("OPENAI_API_KEY") or "not-needed"
-
-
 class LLMTranslator:
     """Asks an OpenAI-compatible chat endpoint for the command, then validates it like any other."""
 
     def __init__(self, config: LLMConfig):
-        from openai import OpenAI  # the `llm` extra
-
-        self.config = config
-        self.client = OpenAI(
-            base_url=config.base_url, api_key=config.resolved_key(), timeout=config.timeout_s, max_retries=0
-        )
-
-    def complete(self, system: str, user: str | list) -> str:
-        """One chat completion; raises TranslationError on any transport or protocol failure."""
-        from openai import OpenAIError
-
-        try:
-            reply = self.client.chat.completions.create(
-                model=self.config.model,
-                messages=[{"role": "system", "content": system}, {"role": "user", "content": user}],
-                temperature=0,
-            )
-            return reply.choices[0].message.content or ""
-        except (OpenAIError, ValueError, IndexError, AttributeError, TypeError) as err:
-            logging.warning("LLM endpoint %s failed: %s", self.config.base_url, type(err).__name__)
-            raise TranslationError(f"the LLM endpoint did not answer usefully ({type(err).__name__})") from err
+        self.chat = ChatClient(config)
 
     def translate(self, text: str) -> Translation:
-        content = self.complete(LLM_PROMPT, f"Supervision: {text}")
+        try:
+            content = self.chat.complete(LLM_PROMPT, f"Supervision: {text}")
+        except LLMError as err:
+            raise TranslationError(str(err)) from err
         match = _LIST.search(content)
         try:
             values = json.loads(match.group(0)) if match else None

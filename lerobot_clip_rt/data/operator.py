@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lerobot_clip_rt.envs.robot import DIE_HALF
+from lerobot_clip_rt.data.episodes import DONE
+from lerobot_clip_rt.data.session import run_episode
+from lerobot_clip_rt.data.translate import OfflineTranslator
+from lerobot_clip_rt.envs.scene import DIE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import KIND_OF, REST_HEIGHT
-from lerobot_clip_rt.teleop.recording import DONE
-from lerobot_clip_rt.teleop.session import run_episode
-from lerobot_clip_rt.teleop.translate import OfflineTranslator
 from lerobot_clip_rt.vocabulary import (
     CLOSE_PRIMITIVE,
     OPEN_PRIMITIVE,

@@ -1,4 +1,5 @@
-"""Language-teleop episodes on disk, in the authors' released layout.
+"""Language-teleop episodes on disk, in the authors' released layout: the one module that
+writes, lists and reads it (teleop, STA, rollout recording, the demo and the converter use it).
 
 ``<root>/raw/task_<i>/episode_<j>/`` holds one PNG and one JSON per step with the same base
 name, a local timestamp such as ``2024_9_11_13_38_56`` (fields not zero-padded, so name order
@@ -26,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 from PIL import Image
+
+from lerobot_clip_rt.errors import ConfigError
 
 EPISODE_META = "episode.json"
 TASK_META = "task.json"
@@ -166,15 +169,56 @@ def read_episode(directory: Path, source: str = "teleop") -> list[Step]:
     return [step for _, step in steps]
 
 
+def task_folder(root: Path, index: int) -> Path:
+    """``<root>/raw/task_<index>``: the folder of the ``index``-th task of a collection."""
+    return root / "raw" / f"task_{index}"
+
+
+def claim_task_folder(root: Path, index: int, task: str) -> Path:
+    """Create (or reopen) ``task_<index>`` for ``task``; raises ConfigError if it holds another task.
+
+    The authors' folder names carry only a number, so ``task.json`` records which task it holds.
+    """
+    folder = task_folder(root, index)
+    meta = folder / TASK_META
+    if meta.exists():
+        recorded = json.loads(meta.read_text())["task"]
+        if recorded != task:
+            raise ConfigError(f"{folder} holds '{recorded}' episodes, not '{task}': keep the tasks in the same "
+                              "order when resuming, or use another output folder")  # fmt: skip
+        return folder
+    folder.mkdir(parents=True, exist_ok=True)
+    meta.write_text(json.dumps({"task": task}))
+    return folder
+
+
+def episode_index(directory: Path) -> int:
+    """``j`` of ``episode_<j>``."""
+    return int(directory.name.rsplit("_", 1)[-1])
+
+
+def episode_path(root: Path, task_folder_name: str, index: int) -> Path:
+    """``<root>/raw/<task_folder_name>/episode_<index>``: where an episode derived from another
+    (an STA trajectory, a subset's link) goes under a new root, in the same task folder."""
+    return root / "raw" / task_folder_name / f"episode_{index}"
+
+
+def next_free_episode(folder: Path) -> Path:
+    """The lowest ``episode_<j>`` not yet taken in a task folder."""
+    taken = {episode_index(d) for d in folder.glob("episode_*")}
+    return folder / f"episode_{next(i for i in range(len(taken) + 1) if i not in taken)}"
+
+
+def count_complete(folder: Path) -> int:
+    """Finished episodes of one task folder."""
+    return sum(1 for d in folder.glob("episode_*") if d.is_dir() and episode_meta(d).get("complete"))
+
+
 def episode_directories(root: Path) -> list[Path]:
     """``raw/task_<i>/episode_<j>`` (or ``task_<i>/episode_<j>``) under ``root``, in numeric order."""
     base = root / "raw" if (root / "raw").is_dir() else root
-
-    def number(path: Path) -> int:
-        return int(path.name.rsplit("_", 1)[-1])
-
-    tasks = sorted((p for p in base.glob("task_*") if p.is_dir()), key=number)
-    return [e for t in tasks for e in sorted((p for p in t.glob("episode_*") if p.is_dir()), key=number)]
+    tasks = sorted((p for p in base.glob("task_*") if p.is_dir()), key=episode_index)
+    return [e for t in tasks for e in sorted((p for p in t.glob("episode_*") if p.is_dir()), key=episode_index)]
 
 
 def complete_episode_directories(root: Path) -> list[Path]:

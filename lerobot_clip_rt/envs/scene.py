@@ -1,0 +1,134 @@
+"""What the tabletop sim contains: the MJCF of the table, the arm, the gripper, the object pool
+and the fixed camera, with the sizes the tasks and the scripted operator reason with.
+
+No MuJoCo import here: the task definitions (and LeRobot's registration of the env) read these
+constants without loading the simulator.
+"""
+
+from __future__ import annotations
+
+STATE_DIM = 7
+"""The env's ``agent_pos``: tool position (3), tool rotation from home as a rotation vector (3), gripper."""
+ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+FINGER_OPEN = 0.04
+CUPS, DICE, PLATES = 3, 3, 2
+CUP_RADIUS, CUP_HALF_HEIGHT = 0.028, 0.045
+DIE_HALF = 0.02
+PLATE_RADIUS, PLATE_HALF_HEIGHT = 0.07, 0.004
+
+
+def _object_bodies() -> str:
+    bodies = []
+    for i in range(CUPS):
+        bodies.append(
+            f'<body name="cup{i}" pos="{3 + i} 3 -0.6"><freejoint/>'
+            f'<geom name="cup{i}" type="cylinder" size="{CUP_RADIUS} {CUP_HALF_HEIGHT}" mass="0.08" '
+            f'friction="1.0 0.01 0.001" rgba="1 0 0 1"/></body>'
+        )
+    for i in range(DICE):
+        bodies.append(
+            f'<body name="dice{i}" pos="{3 + i} 4 -0.6"><freejoint/>'
+            f'<geom name="dice{i}" type="box" size="{DIE_HALF} {DIE_HALF} {DIE_HALF}" mass="0.05" '
+            f'friction="0.6 0.01 0.001" rgba="0 0 1 1"/></body>'
+        )
+    for i in range(PLATES):
+        bodies.append(
+            f'<body name="plate{i}" pos="{3 + i} 5 -0.6"><freejoint/>'
+            f'<geom name="plate{i}" type="cylinder" size="{PLATE_RADIUS} {PLATE_HALF_HEIGHT}" mass="2.0" '
+            f'friction="1.0 0.01 0.001" rgba="1 1 0 1"/></body>'
+        )
+    return "\n".join(bodies)
+
+
+def _finger(name: str, side: int) -> str:
+    """One finger: a pad sliding along the tool x axis, outwards on its own side when opening."""
+    return (
+        f'<body name="{name}" pos="0 0 0.055" gravcomp="1">'
+        f'<joint name="{name}" type="slide" axis="{side} 0 0" range="0 {FINGER_OPEN}" damping="5"/>'
+        f'<geom type="box" size="0.006 0.012 0.04" pos="{0.006 * side} 0 0.04" rgba="0.85 0.85 0.85 1" '
+        f'mass="0.05" friction="1.5 0.01 0.001"/></body>'
+    )
+
+
+def scene_xml(width: int, height: int) -> str:
+    """The MJCF of the table, arm, gripper, object pool and the fixed camera."""
+    return f"""
+<mujoco model="clip_rt_tabletop">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.002" gravity="0 0 -9.81" integrator="implicitfast"/>
+  <visual><global offwidth="{width}" offheight="{height}"/><quality shadowsize="1024"/></visual>
+  <default>
+    <joint damping="60" armature="0.05"/>
+    <position kp="1500" forcerange="-400 400"/>
+    <geom condim="4" solref="0.004 1"/>
+  </default>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.82 0.82 0.8" rgb2="0.76 0.76 0.74" width="256"
+             height="256"/>
+    <material name="table" texture="grid" texrepeat="6 6"/>
+    <material name="arm" rgba="0.55 0.6 0.65 1"/>
+    <material name="dark" rgba="0.15 0.15 0.17 1"/>
+  </asset>
+  <worldbody>
+    <light pos="0.3 0.4 1.6" dir="0 -0.2 -1" diffuse="0.8 0.8 0.8" castshadow="true"/>
+    <light pos="-0.5 -0.5 1.2" dir="0.4 0.3 -1" diffuse="0.3 0.3 0.3" castshadow="false"/>
+    <geom name="floor" type="plane" size="10 10 0.1" pos="0 0 -0.7" rgba="0.3 0.3 0.3 1"/>
+    <geom name="table" type="box" size="0.55 0.6 0.02" pos="0.35 0 -0.02" material="table"/>
+    <body name="view_target" pos="0.45 0 0.05"/>
+    <camera name="front" pos="-0.1 0.45 0.75" mode="targetbody" target="view_target" fovy="45"/>
+    <body name="base" pos="0 0 0">
+      <geom type="cylinder" size="0.065 0.045" pos="0 0 0.045" material="dark"/>
+      <body name="shoulder" pos="0 0 0.089" gravcomp="1">
+        <joint name="shoulder_pan" axis="0 0 1" range="-3.1416 3.1416"/>
+        <geom type="cylinder" size="0.06 0.06" quat="0.7071 0.7071 0 0" material="arm" mass="3.7"/>
+        <body name="upper_arm" pos="0 0.136 0" gravcomp="1">
+          <joint name="shoulder_lift" axis="0 1 0" range="-3.1416 3.1416"/>
+          <geom type="capsule" fromto="0 0 0 0 0 0.425" size="0.05" material="arm" mass="8.4"/>
+          <body name="forearm" pos="0 -0.12 0.425" gravcomp="1">
+            <joint name="elbow" axis="0 1 0" range="-3.0 3.0"/>
+            <geom type="capsule" fromto="0 0 0 0 0 0.392" size="0.04" material="arm" mass="2.3"/>
+            <body name="wrist1" pos="0 0 0.392" gravcomp="1">
+              <joint name="wrist_1" axis="0 1 0" range="-3.1416 3.1416"/>
+              <geom type="cylinder" size="0.038 0.04" pos="0 0.05 0" quat="0.7071 0.7071 0 0" material="arm"
+                    mass="1.2"/>
+              <body name="wrist2" pos="0 0.093 0" gravcomp="1">
+                <joint name="wrist_2" axis="0 0 1" range="-3.1416 3.1416"/>
+                <geom type="cylinder" size="0.038 0.04" pos="0 0 0.05" material="arm" mass="1.2"/>
+                <body name="wrist3" pos="0 0 0.095" gravcomp="1">
+                  <joint name="wrist_3" axis="0 1 0" range="-6.2832 6.2832"/>
+                  <geom type="cylinder" size="0.035 0.02" pos="0 0.06 0" quat="0.7071 0.7071 0 0"
+                        material="dark" mass="0.2"/>
+                  <body name="gripper" pos="0 0.082 0" quat="0.7071 -0.7071 0 0" gravcomp="1">
+                    <geom type="box" size="0.05 0.02 0.025" pos="0 0 0.03" material="dark" mass="0.4"/>
+                    <site name="tcp" pos="0 0 0.13" size="0.005" rgba="1 0 0 0"/>
+                    {_finger("finger_left", 1)}
+                    {_finger("finger_right", -1)}
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+    {_object_bodies()}
+  </worldbody>
+  <contact>
+    <exclude body1="base" body2="shoulder"/>
+    <exclude body1="shoulder" body2="upper_arm"/>
+    <exclude body1="upper_arm" body2="forearm"/>
+    <exclude body1="forearm" body2="wrist1"/>
+    <exclude body1="wrist1" body2="wrist2"/>
+    <exclude body1="wrist2" body2="wrist3"/>
+    <exclude body1="wrist3" body2="gripper"/>
+    <exclude body1="gripper" body2="finger_left"/>
+    <exclude body1="gripper" body2="finger_right"/>
+    <exclude body1="finger_left" body2="finger_right"/>
+  </contact>
+  <actuator>
+    {"".join(f'<position name="{j}" joint="{j}"/>' for j in ARM_JOINTS)}
+    <position name="finger_left" joint="finger_left" kp="300" forcerange="-40 40"/>
+    <position name="finger_right" joint="finger_right" kp="300" forcerange="-40 40"/>
+  </actuator>
+</mujoco>
+"""
