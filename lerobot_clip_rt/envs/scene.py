@@ -45,13 +45,18 @@ def _finger(name: str, side: int) -> str:
     return (
         f'<body name="{name}" pos="0 0 0.055" gravcomp="1">'
         f'<joint name="{name}" type="slide" axis="{side} 0 0" range="0 {FINGER_OPEN}" damping="5"/>'
-        f'<geom type="box" size="0.006 0.012 0.04" pos="{0.006 * side} 0 0.04" rgba="0.85 0.85 0.85 1" '
+        f'<geom type="box" size="0.006 0.012 0.04" pos="{0.006 * side} 0 0.04" rgba="0.1 0.1 0.1 1" '
         f'mass="0.05" friction="1.5 0.01 0.001"/></body>'
     )
 
 
 def scene_xml(width: int, height: int) -> str:
-    """The MJCF of the table, arm, gripper, object pool and the fixed camera."""
+    """The MJCF of the table, arm, gripper, object pool and the fixed camera.
+
+    The camera faces the arm across the table and the fingers are dark against the light table:
+    at the tiny backbone's 64 px, closing the gripper then changes 39-45 pixels instead of 13-22
+    from the paper's left-behind viewpoint, where the arm also covers the gripper near objects.
+    """
     return f"""
 <mujoco model="clip_rt_tabletop">
   <compiler angle="radian" autolimits="true"/>
@@ -74,8 +79,8 @@ def scene_xml(width: int, height: int) -> str:
     <light pos="-0.5 -0.5 1.2" dir="0.4 0.3 -1" diffuse="0.3 0.3 0.3" castshadow="false"/>
     <geom name="floor" type="plane" size="10 10 0.1" pos="0 0 -0.7" rgba="0.3 0.3 0.3 1"/>
     <geom name="table" type="box" size="0.55 0.6 0.02" pos="0.35 0 -0.02" material="table"/>
-    <body name="view_target" pos="0.45 0 0.05"/>
-    <camera name="front" pos="-0.1 0.45 0.75" mode="targetbody" target="view_target" fovy="45"/>
+    <body name="view_target" pos="0.47 0 0.05"/>
+    <camera name="front" pos="1.05 0 0.65" mode="targetbody" target="view_target" fovy="42"/>
     <body name="base" pos="0 0 0">
       <geom type="cylinder" size="0.065 0.045" pos="0 0 0.045" material="dark"/>
       <body name="shoulder" pos="0 0 0.089" gravcomp="1">
