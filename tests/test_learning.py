@@ -5,6 +5,7 @@ from __future__ import annotations
 import random
 
 import numpy as np
+import pytest
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 
@@ -21,6 +22,7 @@ DEMOS, STEPS, EPISODES = 60, 450, 20
 TRAIN_SEED, EVAL_SEED = 1000, 90_000
 
 
+@pytest.mark.slow  # a 450-step training run and 40 rollouts
 def test_clip_rt_tiny_beats_random_primitives_on_point_after_a_short_cil_run():
     torch.manual_seed(0)
     env = TabletopEnv("point", observation_width=96, observation_height=96, distractors=0)

@@ -80,6 +80,7 @@ def test_converts_libero_hdf5_in_lerobots_libero_schema(tmp_path):
         np.testing.assert_allclose(frame["action"].numpy(), actions[t], rtol=1e-6)
 
 
+@pytest.mark.slow  # steps LIBERO scenes
 @has_fixtures
 @has_libero
 def test_frames_match_what_lerobots_libero_env_feeds_a_policy(tmp_path):

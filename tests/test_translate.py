@@ -104,4 +104,4 @@ def test_llm_translator_against_a_local_endpoint(caplog):
         with caplog.at_level(logging.DEBUG), pytest.raises(TranslationError, match="Timeout"):
             slow.translate("move left")
     assert secret not in caplog.text
-    assert secret not in repr(translator.config)
+    assert secret not in repr(translator.chat.config)

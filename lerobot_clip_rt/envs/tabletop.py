@@ -3,9 +3,10 @@
 Actions are 8D end-effector deltas exactly as in the lookup table (Appendix B):
 ``[x, y, z, roll, pitch, yaw, gripper_rotation, gripper]`` in metres and radians, with the
 gripper command -1 keep, 0 close, 1 open (values are read as < -0.5 keep, < 0.5 close, else open).
-Observations: ``pixels/image`` (H, W, 3) uint8 from the fixed camera (across the table,
-facing the arm: at 64 px the paper's view from behind the arm hides the fingers) and ``agent_pos``: tool position (3), tool rotation relative to the
-home pose as a rotation vector (3) and the gripper state (1 open, 0 closed).
+Observations: ``pixels/image`` (H, W, 3) uint8 from the fixed camera (across the table, facing
+the arm: at 64 px the paper's view from behind the arm hides the fingers) and ``agent_pos``:
+tool position (3), tool rotation relative to the home pose as a rotation vector (3) and the
+gripper state (1 open, 0 closed).
 """
 
 from __future__ import annotations
