@@ -181,6 +181,7 @@ def test_parallel_jobs_and_a_mixture_equal_one_process(tmp_path):
         convert(OxeConvertConfig(output=tmp_path / "no_fps", **{**common, "fps": None}))
 
 
+@pytest.mark.slow  # starts a local Ray cluster
 def test_the_ray_executor_converts_frame_by_frame_like_the_local_one(tmp_path):
     import ray
 

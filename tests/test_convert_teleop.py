@@ -168,6 +168,7 @@ def test_ctrl_d_ends_human_teleop_cleanly(tmp_path):
     assert episode_meta(episode)["complete"]
 
 
+@pytest.mark.slow  # three clip-rt-teleop runs
 def test_task_folders_name_their_task_and_a_rerun_reports_existing_episodes(tmp_path):
     teleop = [str(Path(sys.executable).parent / "clip-rt-teleop"), "--operator=scripted", f"--output={tmp_path}"]
     first = subprocess.run([*teleop, "--tasks=[point]", "--episodes=1"], capture_output=True, text=True, timeout=300)

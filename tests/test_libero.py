@@ -49,6 +49,7 @@ def test_noop_filter_is_openvlas():
     assert np.flatnonzero(noop_mask(moves_then_closes)).tolist() == [2]  # a gripper change is not a no-op
 
 
+@pytest.mark.slow  # LIBERO
 @has_fixtures
 def test_converts_libero_hdf5_in_lerobots_libero_schema(tmp_path):
     result = subprocess.run(
@@ -257,6 +258,7 @@ def test_smoke_convert_train_clip_rt_plus_and_lerobot_eval_libero_offline(tmp_pa
     assert "init_states" in libero_config.read_text()
 
 
+@pytest.mark.slow  # LIBERO
 @has_libero
 def test_offline_libero_is_prepared_when_lerobot_first_makes_a_libero_env_not_at_import(tmp_path):
     config = tmp_path / "libero_config" / "config.yaml"
