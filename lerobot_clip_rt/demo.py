@@ -42,6 +42,7 @@ from lerobot_clip_rt.data.augmentation import AugmentConfig, augment_demos
 from lerobot_clip_rt.data.episodes import episode_directories, episode_index, episode_path, task_folder
 from lerobot_clip_rt.data.teleop import TeleopConfig, collect
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
+from lerobot_clip_rt.envs.tasks import expand_task_sets
 from lerobot_clip_rt.errors import ConfigError, parse_config
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
@@ -55,7 +56,7 @@ seeds below 100,000 x (seed + 1), so no evaluated scene was ever a training scen
 class DemoConfig:
     # Every stage's output: teleop, sta, dataset, train, eval, plots, results.json.
     output: Path = Path("outputs/demo")
-    # Tabletop tasks to collect, train on and evaluate.
+    # Tabletop tasks to collect, train on and evaluate, or a task set (common: all the sim's Common tasks).
     tasks: list[str] = field(default_factory=lambda: ["point", "pick", "knock_over"])
     # Extra objects besides those a task needs. CLIP-RT's fusion is additive (see the README),
     # so the demo's default scenes hold only the task's own objects; None: the env's default.
@@ -87,6 +88,7 @@ class DemoConfig:
     redo: bool = False
 
     def __post_init__(self) -> None:
+        self.tasks = expand_task_sets(self.tasks)
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown:
             raise ConfigError(f"unknown methods {unknown}; choose from {', '.join(METHODS)}")

@@ -13,12 +13,16 @@ from gymnasium.utils.env_checker import check_env
 from scipy.spatial.transform import Rotation
 
 from lerobot_clip_rt.data.operator import ScriptedOperator
+from lerobot_clip_rt.data.teleop import TeleopConfig
 from lerobot_clip_rt.data.translate import OfflineTranslator
+from lerobot_clip_rt.demo import DemoConfig
 from lerobot_clip_rt.envs import ClipRTTabletopEnv
 from lerobot_clip_rt.envs.robot import HOME_ROTATION, WORKSPACE_HIGH
+from lerobot_clip_rt.envs.scene import TISSUE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import TASKS
-from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS
+from lerobot_clip_rt.errors import ConfigError
+from lerobot_clip_rt.vocabulary import GRIPPER_CLOSE, GRIPPER_KEEP, GRIPPER_OPEN, LOOKUP_TABLE, PRIMITIVE_TEXTS
 
 
 @pytest.fixture
@@ -170,3 +174,75 @@ def test_importing_the_plugin_registers_names_only(tmp_path):
     assert run.returncode == 0, run.stderr[-3000:]
     assert run.stdout.split() == ["False", "None", "True", "True"]
     assert not any(tmp_path.iterdir())
+
+
+def _go(env: TabletopEnv, point: np.ndarray, gripper: float = GRIPPER_KEEP) -> None:
+    """Straight to ``point`` in steps of at most 20 cm per axis (the env takes any 8D delta)."""
+    for _ in range(10):
+        delta = point - env.robot.tcp_pose()[0]
+        if np.abs(delta).max() < 0.003:
+            break
+        env.step(np.array([*np.clip(delta, -0.2, 0.2), 0, 0, 0, 0, GRIPPER_KEEP]))
+    if gripper != GRIPPER_KEEP:
+        env.step(np.array([0, 0, 0, 0, 0, 0, 0, gripper]))
+
+
+def test_slide_counts_only_an_object_moved_along_the_table():
+    def run(carry_height: float) -> bool:
+        env.reset(seed=4)
+        die, cup = (env.robot.body_pose(b)[0] for b in (env.episode.target, env.episode.reference))
+        _go(env, np.array([*die[:2], 0.15]))
+        _go(env, die + np.array([0, 0, 0.005]), gripper=GRIPPER_CLOSE)
+        _go(env, die + np.array([0, 0, 0.005 + carry_height]))
+        beside = cup - np.array([np.copysign(0.06, cup[0] - die[0]), 0, 0])
+        _go(env, np.array([beside[0], die[1], die[2] + 0.005 + carry_height]))
+        _go(env, np.array([beside[0], beside[1], die[2] + 0.005 + carry_height]))
+        _go(env, np.array([*beside[:2], die[2] + 0.005]), gripper=GRIPPER_OPEN)
+        return env.task.success(env.robot, env.episode)
+
+    env = TabletopEnv("slide", observation_width=32, observation_height=32, distractors=0)
+    assert run(carry_height=0.0), "slid along the table next to the reference"
+    assert not run(carry_height=0.1), "carried over and put down next to it: not a slide"
+    assert env.episode.peak_lift > 0.09
+    env.close()
+
+
+def test_the_tissue_is_grasped_only_with_the_fingers_across_it_and_pulled_out_upwards():
+    env = TabletopEnv("pull", observation_width=32, observation_height=32, distractors=0)
+    env.reset(seed=7)
+    tissue = env.robot.body_pose("tissue")[0]
+    grasp = np.array([*tissue[:2], tissue[2] + TISSUE_HALF[2] - 0.035])
+    thin_axis, opening = env.robot.body_pose("tissue")[1][:, 0], env.robot.tcp_pose()[1][:, 0]
+    assert abs(thin_axis @ opening) < 0.1, "seed 7 starts with the fingers along the tissue"
+    _go(env, np.array([*tissue[:2], 0.15]))
+    _go(env, grasp, gripper=GRIPPER_CLOSE)
+    assert env.robot.attached is None, "fingers along the sheet close on nothing"
+    # The scripted operator turns the gripper first, then grasps and pulls.
+    env.reset(seed=7)
+    operator, translator = ScriptedOperator(random.Random(0)), OfflineTranslator()
+    operator.reset(env)
+    said = []
+    while (text := operator.next_supervision(env)) != "done":
+        said.append(text)
+        env.step(translator.translate(text).action)
+    assert any("rotate" in text or "turn" in text or "twist" in text for text in said[:3]), said
+    assert env.robot.attached == "tissue" and env.task.success(env.robot, env.episode)
+    env.close()
+
+
+def test_plates_are_too_wide_to_grasp():
+    env = TabletopEnv("move", observation_width=32, observation_height=32, distractors=0)
+    env.reset(seed=1)
+    plate = env.robot.body_pose(env.episode.reference)[0]
+    _go(env, np.array([*plate[:2], 0.15]))
+    _go(env, plate + np.array([0, 0, 0.005]), gripper=GRIPPER_CLOSE)
+    assert env.robot.attached is None
+    env.close()
+
+
+def test_task_sets_name_the_papers_sets():
+    assert TeleopConfig(tasks=["common"]).tasks == list(TASKS)
+    assert TeleopConfig(tasks=["point", "common"]).tasks == list(TASKS)
+    assert DemoConfig(tasks=["common"]).tasks == list(TASKS)
+    with pytest.raises(ConfigError, match="or a set"):
+        TeleopConfig(tasks=["fly"])

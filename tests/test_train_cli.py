@@ -139,10 +139,10 @@ def test_lerobot_eval_runs_the_policy_in_the_tabletop_sim(checkpoint, tmp_path):
             "unknown open_clip model 'clip-rt-tinyy' (--policy.clip_model); did you mean clip-rt-tiny?",
         ),
         (
-            ["lerobot-eval", "--env.type=clip_rt_tabletop", "--env.task=flip", "--policy.path=unused"],
-            "unknown tabletop task 'flip' (--env.task); choose one of point, pick",
+            ["lerobot-eval", "--env.type=clip_rt_tabletop", "--env.task=fly", "--policy.path=unused"],
+            "unknown tabletop task 'fly' (--env.task); choose one of point, pick",
         ),
-        (["clip-rt-teleop", "--tasks=[flip]"], "error: unknown tasks ['flip']; choose from point, pick"),
+        (["clip-rt-teleop", "--tasks=[fly]"], "error: unknown tasks ['fly']; choose from point, pick"),
         (["clip-rt-rollout", "--policy_path=unused", "--corrector=robot"], "error: --corrector must be none"),
     ],
 )

@@ -18,18 +18,22 @@ import numpy as np
 from lerobot_clip_rt.data.episodes import DONE
 from lerobot_clip_rt.data.session import run_episode
 from lerobot_clip_rt.data.translate import OfflineTranslator
-from lerobot_clip_rt.envs.scene import DIE_HALF
+from lerobot_clip_rt.envs.scene import DIE_HALF, TISSUE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import KIND_OF, REST_HEIGHT
 from lerobot_clip_rt.vocabulary import (
     CLOSE_PRIMITIVE,
     OPEN_PRIMITIVE,
     POSITION_STEPS_M,
+    ROTATION_STEPS_DEG,
     MotionVocabulary,
     sample_paraphrase,
 )
 
 TOLERANCE_M = 0.006
+TURN_TOLERANCE_RAD = np.radians(10)
+GRIPPER_ROTATION_DIM = 6
+"""Index of the gripper rotation in the 8D action (its primitives are ids 48-55)."""
 SAFE_HEIGHT = 0.15
 
 
@@ -43,6 +47,13 @@ class Reach:
 @dataclass
 class Gripper:
     open: bool
+
+
+@dataclass
+class Turn:
+    """Rotate the gripper about its axis by ``remaining()`` radians (measured afresh each step)."""
+
+    remaining: Callable[[], float]
 
 
 def _position(env: TabletopEnv, body: str) -> np.ndarray:
@@ -103,7 +114,45 @@ def _push_legs(env: TabletopEnv, body: str, reference: str) -> Iterator[Reach | 
         yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
 
 
-def plan(env: TabletopEnv) -> Iterator[Reach | Gripper]:
+def _slide_to(env: TabletopEnv, body: str, reference: str) -> Iterator[Reach | Gripper]:
+    """Grasp at table height, slide it to 6 cm short of the reference, let go."""
+    yield Gripper(open=True)
+    yield _above(env, body, SAFE_HEIGHT)
+    yield Reach(lambda: np.array([*_position(env, body)[:2], _position(env, body)[2] + 0.005]))
+    yield Gripper(open=False)
+
+    def short_of_reference(keep_y: bool) -> np.ndarray:
+        tcp = env.robot.tcp_pose()[0]
+        gap = _position(env, reference)[0] - _position(env, body)[0]
+        x = _position(env, reference)[0] - np.copysign(0.06, gap)
+        return np.array([x, tcp[1] if keep_y else _position(env, reference)[1], tcp[2]])
+
+    # Along x first, then along y 6 cm off the reference: the fingers, which stick out along y,
+    # then pass it instead of pushing it away.
+    yield Reach(lambda: short_of_reference(keep_y=True))
+    yield Reach(lambda: short_of_reference(keep_y=False))
+    yield Gripper(open=True)
+    yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+
+
+def _turn_across(env: TabletopEnv, sheet: str) -> float:
+    """Gripper rotation that brings the fingers' opening axis onto the sheet's thin axis (either way)."""
+    opening, thin = env.robot.tcp_pose()[1][:2, 0], env.robot.body_pose(sheet)[1][:2, 0]
+    angle = float(np.arctan2(opening[0] * thin[1] - opening[1] * thin[0], opening @ thin))
+    angle = (angle + np.pi / 2) % np.pi - np.pi / 2  # either direction of the thin axis will do
+    return -angle  # positive gripper rotation turns the tool clockwise seen from above
+
+
+def _pull_out(env: TabletopEnv, sheet: str) -> Iterator[Reach | Gripper | Turn]:
+    yield Gripper(open=True)
+    yield Turn(lambda: _turn_across(env, sheet))
+    yield _above(env, sheet, SAFE_HEIGHT)
+    yield Reach(lambda: np.array([*_position(env, sheet)[:2], _position(env, sheet)[2] + TISSUE_HALF[2] - 0.035]))
+    yield Gripper(open=False)
+    yield Reach(lambda: env.robot.tcp_pose()[0] + np.array([0, 0, 0.12]))
+
+
+def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
     """Sub-goals for the current episode's task."""
     episode, task = env.episode, env.task.name
     target, reference = episode.target, episode.reference
@@ -123,6 +172,10 @@ def plan(env: TabletopEnv) -> Iterator[Reach | Gripper]:
         yield Reach(lambda: _position(env, target) + np.array([-0.075, 0, SAFE_HEIGHT]))
         yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], _top(env, target) - 0.025]))
         yield Reach(lambda: env.robot.tcp_pose()[0] + np.array([0.15, 0, 0]))
+    elif task == "slide":
+        yield from _slide_to(env, target, reference)
+    elif task == "pull":
+        yield from _pull_out(env, target)
     else:
         raise ValueError(f"no script for task '{task}'")
 
@@ -133,8 +186,8 @@ class ScriptedOperator:
     def __init__(self, rng: random.Random, misjudge_probability: float = 0.15):
         self.rng = rng
         self.misjudge_probability = misjudge_probability
-        self._plan: Iterator[Reach | Gripper] | None = None
-        self._goal: Reach | Gripper | None = None
+        self._plan: Iterator[Reach | Gripper | Turn] | None = None
+        self._goal: Reach | Gripper | Turn | None = None
         self._target: np.ndarray | None = None
 
     def reset(self, env: TabletopEnv) -> None:
@@ -158,11 +211,24 @@ class ScriptedOperator:
                 if goal.open != env.robot.gripper_open:
                     return sample_paraphrase(OPEN_PRIMITIVE if goal.open else CLOSE_PRIMITIVE, self.rng)
                 continue
+            if isinstance(self._goal, Turn):
+                remaining = self._goal.remaining()
+                if abs(remaining) < TURN_TOLERANCE_RAD:
+                    self._goal = None
+                    continue
+                return self._say_turn(remaining)
             error = self._target - env.robot.tcp_pose()[0]
             if np.abs(error).max() < TOLERANCE_M:
                 self._goal = None
                 continue
             return self._say_move(error)
+
+    def _say_turn(self, remaining: float) -> str:
+        """The largest gripper rotation of the table that does not overshoot by more than 2.5 degrees."""
+        degrees = np.degrees(abs(remaining))
+        granularity = max([i for i, step in enumerate(ROTATION_STEPS_DEG) if step <= degrees + 2.5] or [0])
+        offset = 4 + granularity if remaining > 0 else 3 - granularity
+        return sample_paraphrase(GRIPPER_ROTATION_DIM * 8 + offset, self.rng)
 
     def _say_move(self, error: np.ndarray) -> str:
         axis = int(np.argmax(np.abs(error)))

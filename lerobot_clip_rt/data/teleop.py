@@ -35,14 +35,14 @@ from lerobot_clip_rt.data.operator import ScriptedOperator
 from lerobot_clip_rt.data.session import EpisodeOutcome, Translator, run_episode
 from lerobot_clip_rt.data.translate import LLMTranslator, OfflineTranslator
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
-from lerobot_clip_rt.envs.tasks import TASKS
+from lerobot_clip_rt.envs.tasks import TASK_SETS, TASKS, expand_task_sets
 from lerobot_clip_rt.errors import ConfigError, parse_config
 from lerobot_clip_rt.llm import LLMConfig
 
 
 @dataclass
 class TeleopConfig:
-    # Tabletop tasks to collect: point, pick, place, push, move, knock_over.
+    # Tabletop tasks to collect (see lerobot_clip_rt.envs.tasks), or a task set: common.
     tasks: list[str] = field(default_factory=lambda: ["point"])
     # Episodes to have per task (the paper collects 10).
     episodes: int = 10
@@ -61,9 +61,12 @@ class TeleopConfig:
     max_failures: int = 20
 
     def __post_init__(self) -> None:
+        self.tasks = expand_task_sets(self.tasks)
         unknown = [t for t in self.tasks if t not in TASKS]
         if unknown:
-            raise ConfigError(f"unknown tasks {unknown}; choose from {', '.join(TASKS)}")
+            raise ConfigError(
+                f"unknown tasks {unknown}; choose from {', '.join(TASKS)} or a set ({', '.join(TASK_SETS)})"
+            )
         if self.operator not in ("human", "scripted"):
             raise ConfigError("--operator must be 'human' or 'scripted'")
         if self.translator not in ("offline", "llm"):

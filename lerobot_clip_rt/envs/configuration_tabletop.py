@@ -1,4 +1,4 @@
-"""LeRobot env config: ``--env.type=clip_rt_tabletop --env.task=<point|pick|place|push|move|knock_over>``."""
+"""LeRobot env config: ``--env.type=clip_rt_tabletop --env.task=<task>`` (``lerobot_clip_rt.envs.tasks``)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ GYM_NAMESPACE = "clip_rt_tabletop"
 class ClipRTTabletopEnv(EnvConfig):
     """The simulated tabletop of the paper's real-robot experiments (see ``lerobot_clip_rt.envs``)."""
 
-    # point, pick, place, push, move or knock_over.
+    # point, pick, place, push, move, knock_over, slide or pull.
     task: str | None = "point"
     fps: int = 5
     observation_width: int = 128

@@ -39,6 +39,8 @@ WORKSPACE_HIGH = np.array([0.75, 0.4, 0.45])
 WAYPOINT_SPACING = 0.02
 SUBSTEPS_PER_WAYPOINT = 12
 MAX_SETTLE_SUBSTEPS = 150
+SHEET_GRASP_COS = np.cos(np.radians(25))
+"""A sheet is held when its thin axis is within 25 degrees of the fingers' opening axis."""
 
 
 @dataclass
@@ -189,9 +191,15 @@ class TabletopRobot:
         if not in_scene:
             self.set_body_pose(body, self.model.body(body).pos)
 
+    def set_color(self, body: str, rgba: tuple[float, float, float, float]) -> None:
+        self.model.geom_rgba[self._geoms_of(body)] = rgba
+
+    def _geoms_of(self, body: str) -> np.ndarray:
+        return np.flatnonzero(self.model.geom_bodyid == self.model.body(body).id)
+
     def _set_collisions(self, body: str, enabled: bool) -> None:
-        geom = self.model.geom(body).id
-        self.model.geom_contype[geom] = self.model.geom_conaffinity[geom] = int(enabled)
+        geoms = self._geoms_of(body)
+        self.model.geom_contype[geoms] = self.model.geom_conaffinity[geoms] = int(enabled)
 
     def _object_between_fingers(self, names: list[str]) -> str | None:
         position, rotation = self.tcp_pose()
@@ -199,11 +207,29 @@ class TabletopRobot:
         for name in names:
             local = rotation.T @ (self.body_pose(name)[0] - position)
             # Between the finger pads: across the opening (x), the pad width (y) and pad height (z).
-            if abs(local[0]) < FINGER_OPEN + 0.01 and abs(local[1]) < 0.03 and -0.07 < local[2] < 0.03:
+            between = abs(local[0]) < FINGER_OPEN + 0.01 and abs(local[1]) < 0.03 and -0.07 < local[2] < 0.03
+            if between and self._fingers_close_on(name, rotation[:, 0]):
                 distance = np.linalg.norm(local)
                 if distance < best_distance:
                     best, best_distance = name, distance
         return best
+
+    def _fingers_close_on(self, name: str, opening_axis: np.ndarray) -> bool:
+        """Whether closing fingers hold the object: it must fit between the open fingers, and a
+        sheet (a box much thinner one way, such as a tissue) only across its thin side."""
+        geom = self.model.geom(name)
+        axes = self.body_pose(name)[1]
+        along = np.abs(axes.T @ opening_axis)  # |cos| between the opening and each body axis
+        size = geom.size
+        if geom.type[0] == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            half_width = size[0] * np.sqrt(max(0.0, 1 - along[2] ** 2)) + size[1] * along[2]
+        else:
+            half_width = float(along @ size)
+        if half_width > FINGER_OPEN:
+            return False
+        thinnest = int(np.argmin(size))
+        is_sheet = geom.type[0] == mujoco.mjtGeom.mjGEOM_BOX and size[thinnest] < 0.2 * size.max()
+        return not is_sheet or along[thinnest] > SHEET_GRASP_COS
 
     # ------------------------------------------------------------------------------ internals
 

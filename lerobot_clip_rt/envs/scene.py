@@ -15,6 +15,12 @@ CUPS, DICE, PLATES = 3, 3, 2
 CUP_RADIUS, CUP_HALF_HEIGHT = 0.028, 0.045
 DIE_HALF = 0.02
 PLATE_RADIUS, PLATE_HALF_HEIGHT = 0.07, 0.004
+TISSUE_BOX_HALF = (0.06, 0.045, 0.04)
+"""Outer half sizes of the tissue box: a floor, four walls and a lid with a slot along its y axis."""
+TISSUE_HALF = (0.002, 0.03, 0.06)
+"""A sheet: thin along its x axis, so the fingers can only close on it across that axis."""
+WALL = 0.004
+SLOT_HALF = 0.004
 
 
 def _object_bodies() -> str:
@@ -37,7 +43,32 @@ def _object_bodies() -> str:
             f'<geom name="plate{i}" type="cylinder" size="{PLATE_RADIUS} {PLATE_HALF_HEIGHT}" mass="2.0" '
             f'friction="1.0 0.01 0.001" rgba="1 1 0 1"/></body>'
         )
+    bodies.append(_tissue_box())
+    tissue = " ".join(map(str, TISSUE_HALF))
+    bodies.append(
+        f'<body name="tissue" pos="4 6 -0.6"><freejoint/>'
+        f'<geom name="tissue" type="box" size="{tissue}" mass="0.005" rgba="0.97 0.97 0.97 1"/></body>'
+    )
     return "\n".join(bodies)
+
+
+def _tissue_box() -> str:
+    """A hollow box whose lid has a slot: the tissue stands on the floor, held upright by the slot."""
+    x, y, z = TISSUE_BOX_HALF
+    lid_half = (x - SLOT_HALF) / 2
+    parts = [  # (half sizes, centre) in the box frame
+        ((x, y, WALL), (0, 0, -z + WALL)),
+        ((WALL, y, z), (x - WALL, 0, 0)), ((WALL, y, z), (-x + WALL, 0, 0)),
+        ((x, WALL, z), (0, y - WALL, 0)), ((x, WALL, z), (0, -y + WALL, 0)),
+        ((lid_half, y, WALL), (SLOT_HALF + lid_half, 0, z - WALL)),
+        ((lid_half, y, WALL), (-SLOT_HALF - lid_half, 0, z - WALL)),
+    ]  # fmt: skip
+    geoms = "".join(
+        f'<geom{' name="tissue_box"' if i == 0 else ""} type="box" size="{" ".join(map(str, half))}" '
+        f'pos="{" ".join(map(str, centre))}" mass="0.15" friction="1.0 0.01 0.001"/>'
+        for i, (half, centre) in enumerate(parts)
+    )
+    return f'<body name="tissue_box" pos="3 6 -0.6"><freejoint/>{geoms}</body>'
 
 
 def _finger(name: str, side: int) -> str:

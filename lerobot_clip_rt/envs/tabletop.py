@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from lerobot_clip_rt.envs.robot import HOME_ROTATION, TabletopRobot
 from lerobot_clip_rt.envs.scene import STATE_DIM
-from lerobot_clip_rt.envs.tasks import TASKS, Episode
+from lerobot_clip_rt.envs.tasks import KIND_OF, REST_HEIGHT, TASKS, Episode
 
 ACTION_LOW = np.array([-0.2, -0.2, -0.2, -1.5708, -1.5708, -1.5708, -1.5708, -1.0], dtype=np.float32)
 ACTION_HIGH = np.array([0.2, 0.2, 0.2, 1.5708, 1.5708, 1.5708, 1.5708, 1.0], dtype=np.float32)
@@ -88,8 +88,11 @@ class TabletopEnv(gym.Env):
         if action[7] >= -0.5:
             self.robot.set_gripper(bool(action[7] >= 0.5), [self.episode.target, *self._others()])
         if self.robot.attached == self.episode.target:
-            rest = self.robot.body_pose(self.episode.target)[0][2]
-            self.episode.lifted |= rest > 0.08
+            height = self.robot.body_pose(self.episode.target)[0][2]
+            self.episode.grasped = True
+            self.episode.lifted |= height > 0.08
+            rest = REST_HEIGHT.get(KIND_OF[self.episode.target], height)
+            self.episode.peak_lift = max(self.episode.peak_lift, height - rest)
         self.steps += 1
         info = self._info(clipped=result.clipped, reached_error=result.reached_error)
         info["executed_action"] = executed.astype(np.float32)

@@ -1,8 +1,9 @@
 """The paper's Common tasks in the tabletop sim: scene sampling, instructions and success checks.
 
-Six of the nine Common tasks (Appendix H): Point, Pick, Place, Push, Move and Knock Over. Each
-episode draws object kinds, colours and placements from the env's seed; the instruction is
-phrased like the paper's ("point at the yellow cup", "push the red dice to the blue dice").
+Eight of the nine Common tasks (Appendix H): Point, Pick, Place, Push, Move, Knock Over, Slide
+and Pull. Each episode draws object kinds, colours and placements from the env's seed; the
+instruction is phrased like the paper's ("point at the yellow cup", "push the red dice to the
+blue dice", "pull out the tissue").
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ from lerobot_clip_rt.envs.scene import (
     PLATE_HALF_HEIGHT,
     PLATE_RADIUS,
     PLATES,
+    TISSUE_BOX_HALF,
+    TISSUE_HALF,
+    WALL,
 )
 
 if TYPE_CHECKING:  # the tasks only call the robot they are given; no MuJoCo import for their names
@@ -36,7 +40,8 @@ COLORS = {
 }
 KIND_OF = {**{f"cup{i}": "cup" for i in range(CUPS)}, **{f"dice{i}": "dice" for i in range(DICE)}}
 KIND_OF.update({f"plate{i}": "plate" for i in range(PLATES)})
-REST_HEIGHT = {"cup": CUP_HALF_HEIGHT, "dice": DIE_HALF, "plate": PLATE_HALF_HEIGHT}
+KIND_OF.update({"tissue_box": "tissue box", "tissue": "tissue"})
+REST_HEIGHT = {"cup": CUP_HALF_HEIGHT, "dice": DIE_HALF, "plate": PLATE_HALF_HEIGHT, "tissue box": TISSUE_BOX_HALF[2]}
 PLACEMENT_LOW, PLACEMENT_HIGH = np.array([0.35, -0.22]), np.array([0.62, 0.22])
 MIN_SEPARATION = 0.11
 
@@ -50,6 +55,11 @@ class Episode:
     reference: str | None = None
     colors: dict[str, str] = field(default_factory=dict)
     lifted: bool = False
+    """The target was carried higher than 8 cm."""
+    grasped: bool = False
+    """The target was held at some step."""
+    peak_lift: float = 0.0
+    """How far above its resting height the target was carried (m)."""
 
     def describe(self, body: str) -> str:
         return f"{self.colors[body]} {KIND_OF[body]}"
@@ -74,7 +84,7 @@ class Task:
             robot.set_in_scene(body, body in bodies)
         colors = dict(zip(bodies, rng.choice(list(COLORS), size=len(bodies), replace=False), strict=True))
         for body, color in colors.items():
-            robot.model.geom(body).rgba = COLORS[color]
+            robot.set_color(body, COLORS[color])
         for body, xy in zip(bodies, _placements(rng, len(bodies)), strict=True):
             robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
         episode = Episode(instruction="", target=bodies[0], reference=bodies[1] if len(bodies) > 1 else None)
@@ -83,9 +93,7 @@ class Task:
         return episode
 
     def _draw_bodies(self, rng: np.random.Generator) -> list[str]:
-        pools = {kind: [b for b, k in KIND_OF.items() if k == kind] for kind in ("cup", "dice", "plate")}
-        for pool in pools.values():
-            rng.shuffle(pool)
+        pools = _shuffled_pools(rng)
         return [pools[kind].pop() for kind in self._kinds(rng)]
 
     def _kinds(self, rng: np.random.Generator) -> tuple[str, ...]:
@@ -96,6 +104,14 @@ class Task:
 
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
         raise NotImplementedError
+
+
+def _shuffled_pools(rng: np.random.Generator) -> dict[str, list[str]]:
+    """The pool's cups, dice and plates, each in a random order."""
+    pools = {kind: [b for b, k in KIND_OF.items() if k == kind] for kind in ("cup", "dice", "plate")}
+    for pool in pools.values():
+        rng.shuffle(pool)
+    return pools
 
 
 def _placements(rng: np.random.Generator, count: int) -> list[np.ndarray]:
@@ -209,7 +225,73 @@ class KnockOverTask(Task):
         return bool(np.degrees(np.arccos(np.clip(abs(axis[2]), 0, 1))) > 60)
 
 
+class SlideTask(Task):
+    """Grasp the object and slide it along the table to the reference: carrying it over does not count."""
+
+    name, max_steps, objects = "slide", 40, ("dice", "cup", "dice")
+    needed = 2
+    MAX_LIFT = 0.02
+
+    def instruction(self, episode: Episode) -> str:
+        return f"slide the {episode.describe(episode.target)} to the {episode.describe(episode.reference)}"
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        slid = episode.grasped and episode.peak_lift < self.MAX_LIFT
+        near = _xy_distance(robot, episode.target, episode.reference) < 0.08
+        return slid and near and _resting(robot, episode.target)
+
+
+class PullTask(Task):
+    """A tissue stands in the slot of a tissue box (turned at random); turn the gripper so the
+    fingers close across it, grasp it and pull it out upwards."""
+
+    name, max_steps = "pull", 30
+    objects = ()
+    OUT_BY = 0.01
+
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
+        pools = _shuffled_pools(rng)
+        extra = [pools["cup"].pop(), pools["dice"].pop()][: 2 if distractors is None else distractors]
+        bodies = ["tissue", "tissue_box", *extra]
+        for body in KIND_OF:
+            robot.set_in_scene(body, body in bodies)
+        colors = dict(zip(["tissue_box", *extra], rng.choice(list(COLORS), size=1 + len(extra), replace=False),
+                          strict=True))  # fmt: skip
+        for body, color in colors.items():
+            robot.set_color(body, COLORS[color])
+        box_xy, *others = _placements(rng, 1 + len(extra))
+        yaw = float(rng.uniform(0, np.pi))
+        quat = np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
+        robot.set_body_pose("tissue_box", np.array([*box_xy, TISSUE_BOX_HALF[2] + 0.001]), quat)
+        robot.set_body_pose("tissue", np.array([*box_xy, 2 * WALL + TISSUE_HALF[2] + 0.001]), quat)  # on the floor
+        for body, xy in zip(extra, others, strict=True):
+            robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
+        episode = Episode(instruction="pull out the tissue", target="tissue", reference="tissue_box")
+        episode.colors = {**colors, "tissue": "white"}
+        return episode
+
+    def instruction(self, episode: Episode) -> str:
+        return "pull out the tissue"
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        bottom = robot.body_pose("tissue")[0][2] - TISSUE_HALF[2]
+        return bool(bottom > robot.body_pose("tissue_box")[0][2] + TISSUE_BOX_HALF[2] + self.OUT_BY)
+
+
 TASKS: dict[str, Task] = {
-    task.name: task for task in (PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask())
+    task.name: task
+    for task in (PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask(), SlideTask(), PullTask())
 }
 """Task name (``--env.task``) -> task."""
+TASK_SETS: dict[str, tuple[str, ...]] = {"common": tuple(TASKS)}
+"""The paper's task sets by name (Fig. 4): the Common tasks the sim has so far."""
+
+
+def expand_task_sets(names: list[str]) -> list[str]:
+    """Task names with every set name (``common``) replaced by its tasks, in order, without repeats."""
+    expanded: list[str] = []
+    for name in names:
+        for task in TASK_SETS.get(name, (name,)):
+            if task not in expanded:
+                expanded.append(task)
+    return expanded
