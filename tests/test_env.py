@@ -20,7 +20,7 @@ from lerobot_clip_rt.envs import ClipRTTabletopEnv
 from lerobot_clip_rt.envs.robot import HOME_ROTATION, WORKSPACE_HIGH
 from lerobot_clip_rt.envs.scene import TISSUE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
-from lerobot_clip_rt.envs.tasks import TASKS
+from lerobot_clip_rt.envs.tasks import TASK_SETS, TASKS
 from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.vocabulary import GRIPPER_CLOSE, GRIPPER_KEEP, GRIPPER_OPEN, LOOKUP_TABLE, PRIMITIVE_TEXTS
 
@@ -241,8 +241,10 @@ def test_plates_are_too_wide_to_grasp():
 
 
 def test_task_sets_name_the_papers_sets():
-    assert TeleopConfig(tasks=["common"]).tasks == list(TASKS)
-    assert TeleopConfig(tasks=["point", "common"]).tasks == list(TASKS)
-    assert DemoConfig(tasks=["common"]).tasks == list(TASKS)
+    common = ["point", "pick", "place", "push", "move", "knock_over", "slide", "pull"]
+    assert TeleopConfig(tasks=["common"]).tasks == common
+    assert TeleopConfig(tasks=["point", "common"]).tasks == common
+    assert DemoConfig(tasks=["common", "novel"]).tasks == [*common, "close_laptop"]
+    assert sorted(TASK_SETS["common"] + TASK_SETS["novel"]) == sorted(TASKS)
     with pytest.raises(ConfigError, match="or a set"):
         TeleopConfig(tasks=["fly"])

@@ -18,7 +18,7 @@ import numpy as np
 from lerobot_clip_rt.data.episodes import DONE
 from lerobot_clip_rt.data.session import run_episode
 from lerobot_clip_rt.data.translate import OfflineTranslator
-from lerobot_clip_rt.envs.scene import DIE_HALF, TISSUE_HALF
+from lerobot_clip_rt.envs.scene import DIE_HALF, LID_HALF, TISSUE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import KIND_OF, REST_HEIGHT
 from lerobot_clip_rt.vocabulary import (
@@ -152,6 +152,19 @@ def _pull_out(env: TabletopEnv, sheet: str) -> Iterator[Reach | Gripper | Turn]:
     yield Reach(lambda: env.robot.tcp_pose()[0] + np.array([0, 0, 0.12]))
 
 
+def _close_lid(env: TabletopEnv, lid: str) -> Iterator[Reach | Gripper]:
+    """Close the fingers into a paddle, come down behind the open lid and push it past upright."""
+    hinge, rotation = env.robot.body_pose(lid)
+    top_edge = hinge + rotation @ np.array([-2 * LID_HALF[0], 0, 0])
+    base_x = env.robot.body_pose(env.episode.target)[1][:, 0]
+    away = base_x * np.array([1, 1, 0]) / np.linalg.norm(base_x[:2])  # from the robot towards the hinge, level
+    behind = top_edge + 0.06 * away
+    yield Gripper(open=False)
+    yield Reach(lambda: np.array([*behind[:2], top_edge[2] + 0.06]))
+    yield Reach(lambda: np.array([*behind[:2], hinge[2] + 0.1]))
+    yield Reach(lambda: np.array([*(hinge - 0.12 * away)[:2], hinge[2] + 0.1]))
+
+
 def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
     """Sub-goals for the current episode's task."""
     episode, task = env.episode, env.task.name
@@ -176,6 +189,8 @@ def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
         yield from _slide_to(env, target, reference)
     elif task == "pull":
         yield from _pull_out(env, target)
+    elif task == "close_laptop":
+        yield from _close_lid(env, "laptop_lid")
     else:
         raise ValueError(f"no script for task '{task}'")
 

@@ -186,7 +186,7 @@ class TabletopRobot:
 
     def set_in_scene(self, body: str, in_scene: bool) -> None:
         """Objects of the pool that an episode does not use float, collision-free, out of view."""
-        self.model.body_gravcomp[self.model.body(body).id] = 0.0 if in_scene else 1.0
+        self.model.body_gravcomp[self._parts_of(body)] = 0.0 if in_scene else 1.0
         self._set_collisions(body, in_scene)
         if not in_scene:
             self.set_body_pose(body, self.model.body(body).pos)
@@ -194,8 +194,19 @@ class TabletopRobot:
     def set_color(self, body: str, rgba: tuple[float, float, float, float]) -> None:
         self.model.geom_rgba[self._geoms_of(body)] = rgba
 
+    def _parts_of(self, body: str) -> np.ndarray:
+        """The body and the bodies attached to it (a laptop's lid)."""
+        return np.flatnonzero(self.model.body_rootid == self.model.body(body).id)
+
     def _geoms_of(self, body: str) -> np.ndarray:
-        return np.flatnonzero(self.model.geom_bodyid == self.model.body(body).id)
+        return np.flatnonzero(np.isin(self.model.geom_bodyid, self._parts_of(body)))
+
+    def joint_position(self, joint: str) -> float:
+        return float(self.data.qpos[self.model.joint(joint).qposadr[0]])
+
+    def set_joint_position(self, joint: str, value: float) -> None:
+        self.data.qpos[self.model.joint(joint).qposadr[0]] = value
+        self.data.qvel[self.model.joint(joint).dofadr[0]] = 0.0
 
     def _set_collisions(self, body: str, enabled: bool) -> None:
         geoms = self._geoms_of(body)

@@ -21,6 +21,10 @@ TISSUE_HALF = (0.002, 0.03, 0.06)
 """A sheet: thin along its x axis, so the fingers can only close on it across that axis."""
 WALL = 0.004
 SLOT_HALF = 0.004
+LAPTOP_HALF = (0.08, 0.11, 0.006)
+LID_HALF = (0.08, 0.11, 0.004)
+LID_OPEN_RAD = 1.92
+"""The lid's hinge limit: 110 degrees open, leaning back, so gravity holds it open until pushed past upright."""
 
 
 def _object_bodies() -> str:
@@ -44,6 +48,7 @@ def _object_bodies() -> str:
             f'friction="1.0 0.01 0.001" rgba="1 1 0 1"/></body>'
         )
     bodies.append(_tissue_box())
+    bodies.append(_laptop())
     tissue = " ".join(map(str, TISSUE_HALF))
     bodies.append(
         f'<body name="tissue" pos="4 6 -0.6"><freejoint/>'
@@ -69,6 +74,19 @@ def _tissue_box() -> str:
         for i, (half, centre) in enumerate(parts)
     )
     return f'<body name="tissue_box" pos="3 6 -0.6"><freejoint/>{geoms}</body>'
+
+
+def _laptop() -> str:
+    """A base and a lid hinged at the base's far edge (+x); closed, the lid lies on the base."""
+    base, lid = " ".join(map(str, LAPTOP_HALF)), " ".join(map(str, LID_HALF))
+    return (
+        f'<body name="laptop" pos="3 7 -0.6"><freejoint/>'
+        f'<geom name="laptop" type="box" size="{base}" mass="1.5" rgba="0.35 0.35 0.37 1"/>'
+        f'<body name="laptop_lid" pos="{LAPTOP_HALF[0]} 0 {LAPTOP_HALF[2]}">'
+        f'<joint name="laptop_lid" type="hinge" axis="0 1 0" range="0 {LID_OPEN_RAD}" damping="0.02"/>'
+        f'<geom type="box" size="{lid}" pos="{-LID_HALF[0]} 0 {LID_HALF[2]}" mass="0.3" rgba="0.2 0.2 0.22 1"/>'
+        f"</body></body>"
+    )
 
 
 def _finger(name: str, side: int) -> str:

@@ -19,6 +19,8 @@ from lerobot_clip_rt.envs.scene import (
     DICE,
     DIE_HALF,
     FINGER_OPEN,
+    LAPTOP_HALF,
+    LID_OPEN_RAD,
     PLATE_HALF_HEIGHT,
     PLATE_RADIUS,
     PLATES,
@@ -40,7 +42,7 @@ COLORS = {
 }
 KIND_OF = {**{f"cup{i}": "cup" for i in range(CUPS)}, **{f"dice{i}": "dice" for i in range(DICE)}}
 KIND_OF.update({f"plate{i}": "plate" for i in range(PLATES)})
-KIND_OF.update({"tissue_box": "tissue box", "tissue": "tissue"})
+KIND_OF.update({"tissue_box": "tissue box", "tissue": "tissue", "laptop": "laptop"})
 REST_HEIGHT = {"cup": CUP_HALF_HEIGHT, "dice": DIE_HALF, "plate": PLATE_HALF_HEIGHT, "tissue box": TISSUE_BOX_HALF[2]}
 PLACEMENT_LOW, PLACEMENT_HIGH = np.array([0.35, -0.22]), np.array([0.62, 0.22])
 MIN_SEPARATION = 0.11
@@ -278,13 +280,54 @@ class PullTask(Task):
         return bool(bottom > robot.body_pose("tissue_box")[0][2] + TISSUE_BOX_HALF[2] + self.OUT_BY)
 
 
+class CloseLaptopTask(Task):
+    """Novel: the laptop's lid stands open, leaning back; push it closed from behind."""
+
+    name, max_steps = "close_laptop", 30
+    objects = ()
+    CLOSED_RAD = 0.17
+
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
+        pools = _shuffled_pools(rng)
+        extra = [pools["cup"].pop(), pools["dice"].pop()][: 2 if distractors is None else distractors]
+        for body in KIND_OF:
+            robot.set_in_scene(body, body in ("laptop", *extra))
+        colors = dict(zip(extra, rng.choice(list(COLORS), size=len(extra), replace=False), strict=True))
+        for body, color in colors.items():
+            robot.set_color(body, COLORS[color])
+        laptop = np.array([rng.uniform(0.38, 0.48), rng.uniform(-0.15, 0.15)])
+        yaw = float(rng.uniform(-0.2, 0.2))
+        robot.set_body_pose("laptop", np.array([*laptop, LAPTOP_HALF[2] + 0.001]),
+                            np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]))  # fmt: skip
+        robot.set_joint_position("laptop_lid", LID_OPEN_RAD)
+        for body in extra:  # clear of the laptop's footprint
+            while np.linalg.norm((xy := rng.uniform(PLACEMENT_LOW, PLACEMENT_HIGH)) - laptop) < 0.2:
+                pass
+            robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
+        episode = Episode(instruction="close the laptop", target="laptop")
+        episode.colors = {"laptop": "grey", **colors}
+        return episode
+
+    def instruction(self, episode: Episode) -> str:
+        return "close the laptop"
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        return robot.joint_position("laptop_lid") < self.CLOSED_RAD
+
+
 TASKS: dict[str, Task] = {
     task.name: task
-    for task in (PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask(), SlideTask(), PullTask())
-}
+    for task in (
+        PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask(), SlideTask(), PullTask(),
+        CloseLaptopTask(),
+    )
+}  # fmt: skip
 """Task name (``--env.task``) -> task."""
-TASK_SETS: dict[str, tuple[str, ...]] = {"common": tuple(TASKS)}
-"""The paper's task sets by name (Fig. 4): the Common tasks the sim has so far."""
+TASK_SETS: dict[str, tuple[str, ...]] = {
+    "common": ("point", "pick", "place", "push", "move", "knock_over", "slide", "pull"),
+    "novel": ("close_laptop",),
+}
+"""The paper's task sets by name (Fig. 4), as far as the sim has them."""
 
 
 def expand_task_sets(names: list[str]) -> list[str]:
