@@ -244,7 +244,25 @@ def test_task_sets_name_the_papers_sets():
     common = ["point", "pick", "place", "push", "move", "knock_over", "slide", "pull"]
     assert TeleopConfig(tasks=["common"]).tasks == common
     assert TeleopConfig(tasks=["point", "common"]).tasks == common
-    assert DemoConfig(tasks=["common", "novel"]).tasks == [*common, "close_laptop"]
+    assert DemoConfig(tasks=["common", "novel"]).tasks == [*common, "close_laptop", "play_car"]
     assert sorted(TASK_SETS["common"] + TASK_SETS["novel"]) == sorted(TASKS)
     with pytest.raises(ConfigError, match="or a set"):
         TeleopConfig(tasks=["fly"])
+
+
+def test_the_pull_back_car_drives_off_only_after_being_pulled_back_and_let_go():
+    def play(move_along_heading: float) -> bool:
+        env.reset(seed=3)
+        car, rotation = env.robot.body_pose("car")
+        heading = rotation[:, 0] * np.array([1, 1, 0]) / np.linalg.norm(rotation[:2, 0])
+        _go(env, np.array([*car[:2], 0.15]))
+        _go(env, car + np.array([0, 0, 0.005]), gripper=GRIPPER_CLOSE)
+        _go(env, env.robot.tcp_pose()[0] + move_along_heading * heading, gripper=GRIPPER_OPEN)
+        return env.task.success(env.robot, env.episode)
+
+    env = TabletopEnv("play_car", observation_width=32, observation_height=32, distractors=0)
+    assert play(-0.08), "pulled back 8 cm and released: it drives off"
+    assert np.linalg.norm(env.robot.body_pose("car")[0][:2] - env.episode.progress["released_at"][:2]) > 0.1
+    assert not play(-0.01), "1 cm is not enough to wind it up"
+    assert not play(+0.08), "pushed forward by hand, it does not drive on its own"
+    env.close()

@@ -165,6 +165,21 @@ def _close_lid(env: TabletopEnv, lid: str) -> Iterator[Reach | Gripper]:
     yield Reach(lambda: np.array([*(hinge - 0.12 * away)[:2], hinge[2] + 0.1]))
 
 
+def _pull_back_and_let_go(env: TabletopEnv, car: str) -> Iterator[Reach | Gripper]:
+    yield Gripper(open=True)
+    yield _above(env, car, SAFE_HEIGHT)
+    yield Reach(lambda: np.array([*_position(env, car)[:2], _position(env, car)[2] + 0.005]))
+    yield Gripper(open=False)
+
+    def backwards() -> np.ndarray:
+        heading = env.robot.body_pose(car)[1][:, 0] * np.array([1, 1, 0])
+        return env.robot.tcp_pose()[0] - 0.08 * heading / np.linalg.norm(heading)
+
+    yield Reach(backwards)
+    yield Gripper(open=True)
+    yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+
+
 def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
     """Sub-goals for the current episode's task."""
     episode, task = env.episode, env.task.name
@@ -191,6 +206,8 @@ def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
         yield from _pull_out(env, target)
     elif task == "close_laptop":
         yield from _close_lid(env, "laptop_lid")
+    elif task == "play_car":
+        yield from _pull_back_and_let_go(env, target)
     else:
         raise ValueError(f"no script for task '{task}'")
 

@@ -201,6 +201,17 @@ class TabletopRobot:
     def _geoms_of(self, body: str) -> np.ndarray:
         return np.flatnonzero(np.isin(self.model.geom_bodyid, self._parts_of(body)))
 
+    def turn_body(self, name: str, yaw: float) -> None:
+        """Turn a free body about the vertical to ``yaw`` where it stands (before the physics runs)."""
+        adr = self.model.jnt_qposadr[self.model.body(name).jntadr[0]]
+        self.data.qpos[adr + 3 : adr + 7] = (np.cos(yaw / 2), 0, 0, np.sin(yaw / 2))
+
+    def set_body_velocity(self, name: str, linear: np.ndarray) -> None:
+        """Set a free body's linear velocity (world frame); it keeps no angular velocity."""
+        dof = self.model.jnt_dofadr[self.model.body(name).jntadr[0]]
+        self.data.qvel[dof : dof + 3] = linear
+        self.data.qvel[dof + 3 : dof + 6] = 0
+
     def joint_position(self, joint: str) -> float:
         return float(self.data.qpos[self.model.joint(joint).qposadr[0]])
 

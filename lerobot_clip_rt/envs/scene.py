@@ -23,6 +23,8 @@ WALL = 0.004
 SLOT_HALF = 0.004
 LAPTOP_HALF = (0.08, 0.11, 0.006)
 LID_HALF = (0.08, 0.11, 0.004)
+CAR_HALF = (0.045, 0.025, 0.015)
+"""A toy car's body; it heads along its +x axis."""
 LID_OPEN_RAD = 1.92
 """The lid's hinge limit: 110 degrees open, leaning back, so gravity holds it open until pushed past upright."""
 
@@ -49,6 +51,7 @@ def _object_bodies() -> str:
         )
     bodies.append(_tissue_box())
     bodies.append(_laptop())
+    bodies.append(_car())
     tissue = " ".join(map(str, TISSUE_HALF))
     bodies.append(
         f'<body name="tissue" pos="4 6 -0.6"><freejoint/>'
@@ -86,6 +89,23 @@ def _laptop() -> str:
         f'<joint name="laptop_lid" type="hinge" axis="0 1 0" range="0 {LID_OPEN_RAD}" damping="0.02"/>'
         f'<geom type="box" size="{lid}" pos="{-LID_HALF[0]} 0 {LID_HALF[2]}" mass="0.3" rgba="0.2 0.2 0.22 1"/>'
         f"</body></body>"
+    )
+
+
+def _car() -> str:
+    """A toy car: a body whose low friction wins over the table's (``priority``: it rolls) and four
+    wheels that are only seen."""
+    x, y, z = CAR_HALF
+    wheels = "".join(
+        f'<geom type="cylinder" size="0.012 0.004" pos="{sx * (x - 0.012)} {sy * (y + 0.004)} {-z + 0.012}" '
+        f'quat="0.7071 0.7071 0 0" contype="0" conaffinity="0" mass="0.001" rgba="0.1 0.1 0.1 1"/>'
+        for sx in (-1, 1)
+        for sy in (-1, 1)
+    )
+    return (
+        f'<body name="car" pos="3 8 -0.6"><freejoint/>'
+        f'<geom name="car" type="box" size="{x} {y} {z}" mass="0.1" friction="0.15 0.01 0.001" priority="1"/>'
+        f"{wheels}</body>"
     )
 
 

@@ -93,6 +93,7 @@ class TabletopEnv(gym.Env):
             self.episode.lifted |= height > 0.08
             rest = REST_HEIGHT.get(KIND_OF[self.episode.target], height)
             self.episode.peak_lift = max(self.episode.peak_lift, height - rest)
+        self.task.after_step(self.robot, self.episode)
         self.steps += 1
         info = self._info(clipped=result.clipped, reached_error=result.reached_error)
         info["executed_action"] = executed.astype(np.float32)

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lerobot_clip_rt.envs.scene import (
+    CAR_HALF,
     CUP_HALF_HEIGHT,
     CUPS,
     DICE,
@@ -42,8 +43,11 @@ COLORS = {
 }
 KIND_OF = {**{f"cup{i}": "cup" for i in range(CUPS)}, **{f"dice{i}": "dice" for i in range(DICE)}}
 KIND_OF.update({f"plate{i}": "plate" for i in range(PLATES)})
-KIND_OF.update({"tissue_box": "tissue box", "tissue": "tissue", "laptop": "laptop"})
-REST_HEIGHT = {"cup": CUP_HALF_HEIGHT, "dice": DIE_HALF, "plate": PLATE_HALF_HEIGHT, "tissue box": TISSUE_BOX_HALF[2]}
+KIND_OF.update({"tissue_box": "tissue box", "tissue": "tissue", "laptop": "laptop", "car": "car"})
+REST_HEIGHT = {
+    "cup": CUP_HALF_HEIGHT, "dice": DIE_HALF, "plate": PLATE_HALF_HEIGHT, "tissue box": TISSUE_BOX_HALF[2],
+    "car": CAR_HALF[2],
+}  # fmt: skip
 PLACEMENT_LOW, PLACEMENT_HIGH = np.array([0.35, -0.22]), np.array([0.62, 0.22])
 MIN_SEPARATION = 0.11
 
@@ -62,6 +66,8 @@ class Episode:
     """The target was held at some step."""
     peak_lift: float = 0.0
     """How far above its resting height the target was carried (m)."""
+    progress: dict = field(default_factory=dict)
+    """What a task keeps track of between steps (``Task.after_step``)."""
 
     def describe(self, body: str) -> str:
         return f"{self.colors[body]} {KIND_OF[body]}"
@@ -107,10 +113,13 @@ class Task:
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
         raise NotImplementedError
 
+    def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
+        """Mechanisms the physics does not model (a pull-back car's spring); most tasks have none."""
+
 
 def _shuffled_pools(rng: np.random.Generator) -> dict[str, list[str]]:
-    """The pool's cups, dice and plates, each in a random order."""
-    pools = {kind: [b for b, k in KIND_OF.items() if k == kind] for kind in ("cup", "dice", "plate")}
+    """The pool's cups, dice and plates, each in a random order (and the one car)."""
+    pools = {kind: [b for b, k in KIND_OF.items() if k == kind] for kind in ("cup", "dice", "plate", "car")}
     for pool in pools.values():
         rng.shuffle(pool)
     return pools
@@ -315,17 +324,65 @@ class CloseLaptopTask(Task):
         return robot.joint_position("laptop_lid") < self.CLOSED_RAD
 
 
+class PlayCarTask(Task):
+    """Novel: a pull-back car. Grasp it, move it backward and let go: it drives forward on its own.
+
+    The spring motor is not simulated physically: when the gripper lets go of a car pulled back by
+    at least 3 cm, the car is given a forward speed that grows with the pull-back distance.
+    """
+
+    name, max_steps, objects = "play_car", 30, ("car", "cup", "dice")
+    needed = 1
+    MIN_PULL_BACK = 0.03
+    SPEED_PER_METRE = 8.0
+    DRIVEN = 0.08
+
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
+        episode = super().setup(robot, rng, distractors)
+        robot.turn_body("car", float(rng.uniform(-0.35, 0.35) + rng.choice([0.0, np.pi])))
+        return episode
+
+    def _kinds(self, rng: np.random.Generator) -> tuple[str, ...]:
+        return ("car", "cup", "dice")
+
+    def instruction(self, episode: Episode) -> str:
+        return f"play with the {episode.describe(episode.target)}"
+
+    def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
+        progress, car = episode.progress, episode.target
+        position, rotation = robot.body_pose(car)
+        heading = rotation[:, 0] * np.array([1, 1, 0])
+        heading /= np.linalg.norm(heading)
+        if robot.attached == car:
+            progress.setdefault("grasped_at", position)
+            backwards = -(position - progress["grasped_at"]) @ heading
+            progress["pulled_back"] = max(progress.get("pulled_back", 0.0), backwards)
+        elif "grasped_at" in progress:  # just let go
+            del progress["grasped_at"]
+            pulled_back = progress.pop("pulled_back", 0.0)
+            if pulled_back >= self.MIN_PULL_BACK:
+                progress["released_at"] = position
+                robot.set_body_velocity(car, heading * self.SPEED_PER_METRE * pulled_back)
+                robot.settle(600)  # let it drive until friction stops it
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        if "released_at" not in episode.progress:
+            return False
+        driven = robot.body_pose(episode.target)[0] - episode.progress["released_at"]
+        return bool(np.linalg.norm(driven[:2]) > self.DRIVEN)
+
+
 TASKS: dict[str, Task] = {
     task.name: task
     for task in (
         PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask(), SlideTask(), PullTask(),
-        CloseLaptopTask(),
+        CloseLaptopTask(), PlayCarTask(),
     )
 }  # fmt: skip
 """Task name (``--env.task``) -> task."""
 TASK_SETS: dict[str, tuple[str, ...]] = {
     "common": ("point", "pick", "place", "push", "move", "knock_over", "slide", "pull"),
-    "novel": ("close_laptop",),
+    "novel": ("close_laptop", "play_car"),
 }
 """The paper's task sets by name (Fig. 4), as far as the sim has them."""
 
