@@ -244,7 +244,7 @@ def test_task_sets_name_the_papers_sets():
     common = ["point", "pick", "place", "push", "move", "knock_over", "slide", "pull"]
     assert TeleopConfig(tasks=["common"]).tasks == common
     assert TeleopConfig(tasks=["point", "common"]).tasks == common
-    assert DemoConfig(tasks=["common", "novel"]).tasks == [*common, "close_laptop", "play_car"]
+    assert DemoConfig(tasks=["common", "novel"]).tasks == [*common, "close_laptop", "play_car", "open_trashcan"]
     assert sorted(TASK_SETS["common"] + TASK_SETS["novel"]) == sorted(TASKS)
     with pytest.raises(ConfigError, match="or a set"):
         TeleopConfig(tasks=["fly"])
@@ -265,4 +265,21 @@ def test_the_pull_back_car_drives_off_only_after_being_pulled_back_and_let_go():
     assert np.linalg.norm(env.robot.body_pose("car")[0][:2] - env.episode.progress["released_at"][:2]) > 0.1
     assert not play(-0.01), "1 cm is not enough to wind it up"
     assert not play(+0.08), "pushed forward by hand, it does not drive on its own"
+    env.close()
+
+
+def test_the_press_to_open_trashcan_opens_only_after_its_lid_is_pressed_down():
+    def press(depth: float) -> bool:
+        env.reset(seed=2)
+        hinge, rotation = env.robot.body_pose("trash_bin_lid")
+        front = hinge + rotation @ np.array([-0.11, 0, 0.01])
+        env.step(np.array([0, 0, 0, 0, 0, 0, 0, GRIPPER_CLOSE]))
+        _go(env, front + np.array([0, 0, 0.06]))
+        _go(env, front - np.array([0, 0, depth]))
+        _go(env, front + np.array([0, 0, 0.15]))
+        return env.task.success(env.robot, env.episode)
+
+    env = TabletopEnv("open_trashcan", observation_width=32, observation_height=32, distractors=0)
+    assert not press(-0.01), "coming down to 1 cm above the lid does not unlatch it"
+    assert press(0.005), "pressed down and let go, it springs open"
     env.close()

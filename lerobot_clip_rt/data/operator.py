@@ -18,7 +18,7 @@ import numpy as np
 from lerobot_clip_rt.data.episodes import DONE
 from lerobot_clip_rt.data.session import run_episode
 from lerobot_clip_rt.data.translate import OfflineTranslator
-from lerobot_clip_rt.envs.scene import DIE_HALF, LID_HALF, TISSUE_HALF
+from lerobot_clip_rt.envs.scene import BIN_LID_HALF, DIE_HALF, LID_HALF, TISSUE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import KIND_OF, REST_HEIGHT
 from lerobot_clip_rt.vocabulary import (
@@ -157,7 +157,7 @@ def _close_lid(env: TabletopEnv, lid: str) -> Iterator[Reach | Gripper]:
     hinge, rotation = env.robot.body_pose(lid)
     top_edge = hinge + rotation @ np.array([-2 * LID_HALF[0], 0, 0])
     base_x = env.robot.body_pose(env.episode.target)[1][:, 0]
-    away = base_x * np.array([1, 1, 0]) / np.linalg.norm(base_x[:2])  # from the robot towards the hinge, level
+    away = base_x * np.array([1, 1, 0]) / np.linalg.norm(base_x[:2])  # from the lid's front to its hinge, level
     behind = top_edge + 0.06 * away
     yield Gripper(open=False)
     yield Reach(lambda: np.array([*behind[:2], top_edge[2] + 0.06]))
@@ -178,6 +178,16 @@ def _pull_back_and_let_go(env: TabletopEnv, car: str) -> Iterator[Reach | Grippe
     yield Reach(backwards)
     yield Gripper(open=True)
     yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+
+
+def _press_to_open(env: TabletopEnv, lid: str) -> Iterator[Reach | Gripper]:
+    """Press the lid's front half down with the closed fingers, then lift the arm clear."""
+    hinge, rotation = env.robot.body_pose(lid)
+    front = hinge + rotation @ np.array([-1.4 * BIN_LID_HALF[0], 0, 2 * BIN_LID_HALF[2]])
+    yield Gripper(open=False)
+    yield Reach(lambda: np.array([*front[:2], front[2] + 0.06]))
+    yield Reach(lambda: front - np.array([0, 0, 0.005]))  # the lid gives 6 mm there
+    yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], front[2] + 0.15]))
 
 
 def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
@@ -208,6 +218,8 @@ def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
         yield from _close_lid(env, "laptop_lid")
     elif task == "play_car":
         yield from _pull_back_and_let_go(env, target)
+    elif task == "open_trashcan":
+        yield from _press_to_open(env, "trash_bin_lid")
     else:
         raise ValueError(f"no script for task '{task}'")
 

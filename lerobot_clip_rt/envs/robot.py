@@ -212,6 +212,11 @@ class TabletopRobot:
         self.data.qvel[dof : dof + 3] = linear
         self.data.qvel[dof + 3 : dof + 6] = 0
 
+    def set_joint_spring(self, joint: str, stiffness: float, rest: float) -> None:
+        """Make a joint a spring towards ``rest`` (radians for a hinge)."""
+        self.model.jnt_stiffness[self.model.joint(joint).id] = stiffness
+        self.model.qpos_spring[self.model.joint(joint).qposadr[0]] = rest
+
     def joint_position(self, joint: str) -> float:
         return float(self.data.qpos[self.model.joint(joint).qposadr[0]])
 

@@ -25,6 +25,10 @@ LAPTOP_HALF = (0.08, 0.11, 0.006)
 LID_HALF = (0.08, 0.11, 0.004)
 CAR_HALF = (0.045, 0.025, 0.015)
 """A toy car's body; it heads along its +x axis."""
+BIN_HALF = (0.08, 0.08, 0.07)
+BIN_LID_HALF = (0.08, 0.08, 0.005)
+BIN_LID_PRESSED_RAD = -0.06
+"""How far the lid of the press-to-open bin gives when pressed (its latch lets go past -0.03)."""
 LID_OPEN_RAD = 1.92
 """The lid's hinge limit: 110 degrees open, leaning back, so gravity holds it open until pushed past upright."""
 
@@ -52,6 +56,7 @@ def _object_bodies() -> str:
     bodies.append(_tissue_box())
     bodies.append(_laptop())
     bodies.append(_car())
+    bodies.append(_trash_bin())
     tissue = " ".join(map(str, TISSUE_HALF))
     bodies.append(
         f'<body name="tissue" pos="4 6 -0.6"><freejoint/>'
@@ -106,6 +111,19 @@ def _car() -> str:
         f'<body name="car" pos="3 8 -0.6"><freejoint/>'
         f'<geom name="car" type="box" size="{x} {y} {z}" mass="0.1" friction="0.15 0.01 0.001" priority="1"/>'
         f"{wheels}</body>"
+    )
+
+
+def _trash_bin() -> str:
+    """A bin with a lid hinged at its far top edge (+x); the latch and the spring are set per episode."""
+    body, lid = " ".join(map(str, BIN_HALF)), " ".join(map(str, BIN_LID_HALF))
+    return (
+        f'<body name="trash_bin" pos="3 9 -0.6"><freejoint/>'
+        f'<geom name="trash_bin" type="box" size="{body}" mass="3.0"/>'
+        f'<body name="trash_bin_lid" pos="{BIN_HALF[0]} 0 {BIN_HALF[2]}">'
+        f'<joint name="trash_bin_lid" type="hinge" axis="0 1 0" range="{BIN_LID_PRESSED_RAD} 1.4" damping="0.05"/>'
+        f'<geom type="box" size="{lid}" pos="{-BIN_LID_HALF[0]} 0 {BIN_LID_HALF[2]}" mass="0.1"/>'
+        f"</body></body>"
     )
 
 
@@ -198,6 +216,7 @@ def scene_xml(width: int, height: int) -> str:
     <exclude body1="gripper" body2="finger_left"/>
     <exclude body1="gripper" body2="finger_right"/>
     <exclude body1="finger_left" body2="finger_right"/>
+    <exclude body1="trash_bin" body2="trash_bin_lid"/>
   </contact>
   <actuator>
     {"".join(f'<position name="{j}" joint="{j}"/>' for j in ARM_JOINTS)}

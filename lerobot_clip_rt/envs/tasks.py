@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lerobot_clip_rt.envs.scene import (
+    BIN_HALF,
     CAR_HALF,
     CUP_HALF_HEIGHT,
     CUPS,
@@ -44,6 +45,7 @@ COLORS = {
 KIND_OF = {**{f"cup{i}": "cup" for i in range(CUPS)}, **{f"dice{i}": "dice" for i in range(DICE)}}
 KIND_OF.update({f"plate{i}": "plate" for i in range(PLATES)})
 KIND_OF.update({"tissue_box": "tissue box", "tissue": "tissue", "laptop": "laptop", "car": "car"})
+KIND_OF["trash_bin"] = "trashcan"
 REST_HEIGHT = {
     "cup": CUP_HALF_HEIGHT, "dice": DIE_HALF, "plate": PLATE_HALF_HEIGHT, "tissue box": TISSUE_BOX_HALF[2],
     "car": CAR_HALF[2],
@@ -290,7 +292,8 @@ class PullTask(Task):
 
 
 class CloseLaptopTask(Task):
-    """Novel: the laptop's lid stands open, leaning back; push it closed from behind."""
+    """Novel: the laptop faces away from the robot with its lid open, leaning towards the robot;
+    come behind it and push forward until it falls shut (Appendix H)."""
 
     name, max_steps = "close_laptop", 30
     objects = ()
@@ -304,8 +307,8 @@ class CloseLaptopTask(Task):
         colors = dict(zip(extra, rng.choice(list(COLORS), size=len(extra), replace=False), strict=True))
         for body, color in colors.items():
             robot.set_color(body, COLORS[color])
-        laptop = np.array([rng.uniform(0.38, 0.48), rng.uniform(-0.15, 0.15)])
-        yaw = float(rng.uniform(-0.2, 0.2))
+        laptop = np.array([rng.uniform(0.45, 0.55), rng.uniform(-0.15, 0.15)])
+        yaw = float(np.pi + rng.uniform(-0.2, 0.2))  # the hinge on the robot's side
         robot.set_body_pose("laptop", np.array([*laptop, LAPTOP_HALF[2] + 0.001]),
                             np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]))  # fmt: skip
         robot.set_joint_position("laptop_lid", LID_OPEN_RAD)
@@ -372,17 +375,64 @@ class PlayCarTask(Task):
         return bool(np.linalg.norm(driven[:2]) > self.DRIVEN)
 
 
+class OpenTrashcanTask(Task):
+    """Novel: a press-to-open trash can. Press the lid down, lift the arm, and it springs open.
+
+    The latch is a rule, not a mechanism: while latched a stiff spring holds the lid shut; pressing
+    the lid 3 degrees into the can unlatches it, and a spring towards 75 degrees opens it once
+    nothing holds it down.
+    """
+
+    name, max_steps = "open_trashcan", 30
+    objects = ()
+    UNLATCH_RAD, OPEN_RAD, OPENED_RAD = -0.03, 1.3, 1.0
+
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
+        pools = _shuffled_pools(rng)
+        extra = [pools["cup"].pop(), pools["dice"].pop()][: 2 if distractors is None else distractors]
+        for body in KIND_OF:
+            robot.set_in_scene(body, body in ("trash_bin", *extra))
+        colors = dict(zip(["trash_bin", *extra], rng.choice(list(COLORS), size=1 + len(extra), replace=False),
+                          strict=True))  # fmt: skip
+        for body, color in colors.items():
+            robot.set_color(body, COLORS[color])
+        can = np.array([rng.uniform(0.38, 0.48), rng.uniform(-0.15, 0.15)])
+        robot.set_body_pose("trash_bin", np.array([*can, BIN_HALF[2] + 0.001]))
+        robot.set_joint_position("trash_bin_lid", 0.0)
+        robot.set_joint_spring("trash_bin_lid", stiffness=20.0, rest=0.0)
+        for body in extra:
+            while np.linalg.norm((xy := rng.uniform(PLACEMENT_LOW, PLACEMENT_HIGH)) - can) < 0.2:
+                pass
+            robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
+        episode = Episode(instruction="open the trashcan", target="trash_bin")
+        episode.colors = colors
+        return episode
+
+    def instruction(self, episode: Episode) -> str:
+        return "open the trashcan"
+
+    def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
+        if not episode.progress.get("unlatched") and robot.joint_position("trash_bin_lid") < self.UNLATCH_RAD:
+            episode.progress["unlatched"] = True
+            robot.set_joint_spring("trash_bin_lid", stiffness=0.6, rest=self.OPEN_RAD)
+        elif episode.progress.get("unlatched") and robot.joint_position("trash_bin_lid") < self.OPENED_RAD:
+            robot.settle(300)  # the time the spring takes to open it, unless something holds it down
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        return robot.joint_position("trash_bin_lid") > self.OPENED_RAD
+
+
 TASKS: dict[str, Task] = {
     task.name: task
     for task in (
         PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask(), SlideTask(), PullTask(),
-        CloseLaptopTask(), PlayCarTask(),
+        CloseLaptopTask(), PlayCarTask(), OpenTrashcanTask(),
     )
 }  # fmt: skip
 """Task name (``--env.task``) -> task."""
 TASK_SETS: dict[str, tuple[str, ...]] = {
     "common": ("point", "pick", "place", "push", "move", "knock_over", "slide", "pull"),
-    "novel": ("close_laptop", "play_car"),
+    "novel": ("close_laptop", "play_car", "open_trashcan"),
 }
 """The paper's task sets by name (Fig. 4), as far as the sim has them."""
 
