@@ -54,9 +54,10 @@ def _object_bodies() -> str:
             f'friction="1.0 0.01 0.001" rgba="1 1 0 1"/></body>'
         )
     bodies.append(_tissue_box())
-    bodies.append(_laptop())
+    bodies.append(_with_hinged_lid("laptop", 7, LAPTOP_HALF, LID_HALF, (0, LID_OPEN_RAD), (1.5, 0.3)))
     bodies.append(_car())
-    bodies.append(_trash_bin())
+    # the trashcan's latch and spring are set per episode (tasks.OpenTrashcanTask)
+    bodies.append(_with_hinged_lid("trash_bin", 9, BIN_HALF, BIN_LID_HALF, (BIN_LID_PRESSED_RAD, 1.4), (3.0, 0.1)))
     tissue = " ".join(map(str, TISSUE_HALF))
     bodies.append(
         f'<body name="tissue" pos="4 6 -0.6"><freejoint/>'
@@ -84,15 +85,16 @@ def _tissue_box() -> str:
     return f'<body name="tissue_box" pos="3 6 -0.6"><freejoint/>{geoms}</body>'
 
 
-def _laptop() -> str:
-    """A base and a lid hinged at the base's far edge (+x); closed, the lid lies on the base."""
-    base, lid = " ".join(map(str, LAPTOP_HALF)), " ".join(map(str, LID_HALF))
+def _with_hinged_lid(name: str, pool_y: float, base: tuple, lid: tuple, lid_range: tuple, masses: tuple) -> str:
+    """A box with a lid hinged at its top far edge (+x); closed, the lid lies on the box.
+
+    The lid is the body ``<name>_lid`` with the hinge joint of the same name (positive opens)."""
     return (
-        f'<body name="laptop" pos="3 7 -0.6"><freejoint/>'
-        f'<geom name="laptop" type="box" size="{base}" mass="1.5" rgba="0.35 0.35 0.37 1"/>'
-        f'<body name="laptop_lid" pos="{LAPTOP_HALF[0]} 0 {LAPTOP_HALF[2]}">'
-        f'<joint name="laptop_lid" type="hinge" axis="0 1 0" range="0 {LID_OPEN_RAD}" damping="0.02"/>'
-        f'<geom type="box" size="{lid}" pos="{-LID_HALF[0]} 0 {LID_HALF[2]}" mass="0.3" rgba="0.2 0.2 0.22 1"/>'
+        f'<body name="{name}" pos="3 {pool_y} -0.6"><freejoint/>'
+        f'<geom name="{name}" type="box" size="{" ".join(map(str, base))}" mass="{masses[0]}"/>'
+        f'<body name="{name}_lid" pos="{base[0]} 0 {base[2]}">'
+        f'<joint name="{name}_lid" type="hinge" axis="0 1 0" range="{lid_range[0]} {lid_range[1]}" damping="0.03"/>'
+        f'<geom type="box" size="{" ".join(map(str, lid))}" pos="{-lid[0]} 0 {lid[2]}" mass="{masses[1]}"/>'
         f"</body></body>"
     )
 
@@ -111,19 +113,6 @@ def _car() -> str:
         f'<body name="car" pos="3 8 -0.6"><freejoint/>'
         f'<geom name="car" type="box" size="{x} {y} {z}" mass="0.1" friction="0.15 0.01 0.001" priority="1"/>'
         f"{wheels}</body>"
-    )
-
-
-def _trash_bin() -> str:
-    """A bin with a lid hinged at its far top edge (+x); the latch and the spring are set per episode."""
-    body, lid = " ".join(map(str, BIN_HALF)), " ".join(map(str, BIN_LID_HALF))
-    return (
-        f'<body name="trash_bin" pos="3 9 -0.6"><freejoint/>'
-        f'<geom name="trash_bin" type="box" size="{body}" mass="3.0"/>'
-        f'<body name="trash_bin_lid" pos="{BIN_HALF[0]} 0 {BIN_HALF[2]}">'
-        f'<joint name="trash_bin_lid" type="hinge" axis="0 1 0" range="{BIN_LID_PRESSED_RAD} 1.4" damping="0.05"/>'
-        f'<geom type="box" size="{lid}" pos="{-BIN_LID_HALF[0]} 0 {BIN_LID_HALF[2]}" mass="0.1"/>'
-        f"</body></body>"
     )
 
 

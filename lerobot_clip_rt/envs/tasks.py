@@ -127,6 +127,35 @@ def _shuffled_pools(rng: np.random.Generator) -> dict[str, list[str]]:
     return pools
 
 
+def _fixtures_and_distractors(
+    robot: TabletopRobot,
+    rng: np.random.Generator,
+    fixtures: tuple[str, ...],
+    colored: tuple[str, ...],
+    distractors: int | None,
+) -> tuple[list[str], dict[str, str]]:
+    """Scene set-up of the tasks built around one object (a tissue box, a laptop, a trashcan): it
+    and up to two distractors (a cup, a die; None: both) are put in the scene, ``colored`` and the
+    distractors get random colours. Returns the distractors and the colours; the caller places them."""
+    pools = _shuffled_pools(rng)
+    extra = [pools["cup"].pop(), pools["dice"].pop()][: 2 if distractors is None else distractors]
+    for body in KIND_OF:
+        robot.set_in_scene(body, body in (*fixtures, *extra))
+    names = [*colored, *extra]
+    colors = dict(zip(names, rng.choice(list(COLORS), size=len(names), replace=False), strict=True))
+    for body, color in colors.items():
+        robot.set_color(body, COLORS[color])
+    return extra, colors
+
+
+def _place_clear_of(robot: TabletopRobot, rng: np.random.Generator, bodies: list[str], centre: np.ndarray) -> None:
+    """Place ``bodies`` at random on the table, at least 20 cm from ``centre`` (a large object's)."""
+    for body in bodies:
+        while np.linalg.norm((xy := rng.uniform(PLACEMENT_LOW, PLACEMENT_HIGH)) - centre) < 0.2:
+            pass
+        robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
+
+
 def _placements(rng: np.random.Generator, count: int) -> list[np.ndarray]:
     points: list[np.ndarray] = []
     while len(points) < count:
@@ -263,15 +292,7 @@ class PullTask(Task):
     OUT_BY = 0.01
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        pools = _shuffled_pools(rng)
-        extra = [pools["cup"].pop(), pools["dice"].pop()][: 2 if distractors is None else distractors]
-        bodies = ["tissue", "tissue_box", *extra]
-        for body in KIND_OF:
-            robot.set_in_scene(body, body in bodies)
-        colors = dict(zip(["tissue_box", *extra], rng.choice(list(COLORS), size=1 + len(extra), replace=False),
-                          strict=True))  # fmt: skip
-        for body, color in colors.items():
-            robot.set_color(body, COLORS[color])
+        extra, colors = _fixtures_and_distractors(robot, rng, ("tissue", "tissue_box"), ("tissue_box",), distractors)
         box_xy, *others = _placements(rng, 1 + len(extra))
         yaw = float(rng.uniform(0, np.pi))
         quat = np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
@@ -300,22 +321,14 @@ class CloseLaptopTask(Task):
     CLOSED_RAD = 0.17
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        pools = _shuffled_pools(rng)
-        extra = [pools["cup"].pop(), pools["dice"].pop()][: 2 if distractors is None else distractors]
-        for body in KIND_OF:
-            robot.set_in_scene(body, body in ("laptop", *extra))
-        colors = dict(zip(extra, rng.choice(list(COLORS), size=len(extra), replace=False), strict=True))
-        for body, color in colors.items():
-            robot.set_color(body, COLORS[color])
+        extra, colors = _fixtures_and_distractors(robot, rng, ("laptop",), (), distractors)
+        robot.set_color("laptop", (0.3, 0.3, 0.32, 1))
         laptop = np.array([rng.uniform(0.45, 0.55), rng.uniform(-0.15, 0.15)])
         yaw = float(np.pi + rng.uniform(-0.2, 0.2))  # the hinge on the robot's side
         robot.set_body_pose("laptop", np.array([*laptop, LAPTOP_HALF[2] + 0.001]),
                             np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]))  # fmt: skip
         robot.set_joint_position("laptop_lid", LID_OPEN_RAD)
-        for body in extra:  # clear of the laptop's footprint
-            while np.linalg.norm((xy := rng.uniform(PLACEMENT_LOW, PLACEMENT_HIGH)) - laptop) < 0.2:
-                pass
-            robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
+        _place_clear_of(robot, rng, extra, laptop)
         episode = Episode(instruction="close the laptop", target="laptop")
         episode.colors = {"laptop": "grey", **colors}
         return episode
@@ -388,22 +401,12 @@ class OpenTrashcanTask(Task):
     UNLATCH_RAD, OPEN_RAD, OPENED_RAD = -0.03, 1.3, 1.0
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        pools = _shuffled_pools(rng)
-        extra = [pools["cup"].pop(), pools["dice"].pop()][: 2 if distractors is None else distractors]
-        for body in KIND_OF:
-            robot.set_in_scene(body, body in ("trash_bin", *extra))
-        colors = dict(zip(["trash_bin", *extra], rng.choice(list(COLORS), size=1 + len(extra), replace=False),
-                          strict=True))  # fmt: skip
-        for body, color in colors.items():
-            robot.set_color(body, COLORS[color])
+        extra, colors = _fixtures_and_distractors(robot, rng, ("trash_bin",), ("trash_bin",), distractors)
         can = np.array([rng.uniform(0.38, 0.48), rng.uniform(-0.15, 0.15)])
         robot.set_body_pose("trash_bin", np.array([*can, BIN_HALF[2] + 0.001]))
         robot.set_joint_position("trash_bin_lid", 0.0)
         robot.set_joint_spring("trash_bin_lid", stiffness=20.0, rest=0.0)
-        for body in extra:
-            while np.linalg.norm((xy := rng.uniform(PLACEMENT_LOW, PLACEMENT_HIGH)) - can) < 0.2:
-                pass
-            robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
+        _place_clear_of(robot, rng, extra, can)
         episode = Episode(instruction="open the trashcan", target="trash_bin")
         episode.colors = colors
         return episode
