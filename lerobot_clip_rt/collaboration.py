@@ -57,6 +57,7 @@ from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.errors import ConfigError, parse_config
 from lerobot_clip_rt.llm import ChatClient, LLMConfig, LLMError
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
+from lerobot_clip_rt.supervision import TASK_KEY
 from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, MotionVocabulary
 
 PAPER_CANDIDATES = ("move arm back", "move arm forward", "move arm to the right", "move arm to the left")
@@ -279,7 +280,7 @@ class Rollout:
 
     def _batch(self, observation: dict) -> tuple[dict, np.ndarray]:
         observation = preprocess_observation(_batched(observation))
-        observation["task"] = [self.env.task_description]
+        observation[TASK_KEY] = [self.env.task_description]
         observation = self.env_preprocessor(observation)
         image = observation[self.policy.config.camera_key][0]
         view = (image.permute(1, 2, 0).clamp(0, 1).cpu().numpy() * 255).round().astype(np.uint8)
