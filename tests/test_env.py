@@ -253,8 +253,7 @@ def test_task_sets_name_the_papers_sets():
 def test_the_pull_back_car_drives_off_only_after_being_pulled_back_and_let_go():
     def play(move_along_heading: float) -> bool:
         env.reset(seed=3)
-        car, rotation = env.robot.body_pose("car")
-        heading = rotation[:, 0] * np.array([1, 1, 0]) / np.linalg.norm(rotation[:2, 0])
+        car, heading = env.robot.body_pose("car")[0], env.robot.heading("car")
         _go(env, np.array([*car[:2], 0.15]))
         _go(env, car + np.array([0, 0, 0.005]), gripper=GRIPPER_CLOSE)
         _go(env, env.robot.tcp_pose()[0] + move_along_heading * heading, gripper=GRIPPER_OPEN)

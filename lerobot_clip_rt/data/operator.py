@@ -68,12 +68,22 @@ def _above(env: TabletopEnv, body: str, height: float) -> Reach:
     return Reach(lambda: np.array([*_position(env, body)[:2], height]))
 
 
-def _pick(env: TabletopEnv, body: str) -> Iterator[Reach | Gripper]:
+def _lift(env: TabletopEnv) -> Reach:
+    """Straight up to the safe height from wherever the tool is."""
+    return Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+
+
+def _grasp(env: TabletopEnv, body: str) -> Iterator[Reach | Gripper]:
+    """Open, come down on ``body`` from above and close on it where it stands."""
     yield Gripper(open=True)
     yield _above(env, body, SAFE_HEIGHT)
     yield Reach(lambda: np.array([*_position(env, body)[:2], _position(env, body)[2] + 0.005]))
     yield Gripper(open=False)
-    yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+
+
+def _pick(env: TabletopEnv, body: str) -> Iterator[Reach | Gripper]:
+    yield from _grasp(env, body)
+    yield _lift(env)
 
 
 def _put_down_on(env: TabletopEnv, plate: str, held: str) -> Iterator[Reach | Gripper]:
@@ -85,7 +95,7 @@ def _put_down_on(env: TabletopEnv, plate: str, held: str) -> Iterator[Reach | Gr
 
     yield Reach(just_above_plate)
     yield Gripper(open=True)
-    yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+    yield _lift(env)
 
 
 def _push_legs(env: TabletopEnv, body: str, reference: str) -> Iterator[Reach | Gripper]:
@@ -111,15 +121,12 @@ def _push_legs(env: TabletopEnv, body: str, reference: str) -> Iterator[Reach | 
             return point
 
         yield Reach(through)
-        yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+        yield _lift(env)
 
 
 def _slide_to(env: TabletopEnv, body: str, reference: str) -> Iterator[Reach | Gripper]:
     """Grasp at table height, slide it to 6 cm short of the reference, let go."""
-    yield Gripper(open=True)
-    yield _above(env, body, SAFE_HEIGHT)
-    yield Reach(lambda: np.array([*_position(env, body)[:2], _position(env, body)[2] + 0.005]))
-    yield Gripper(open=False)
+    yield from _grasp(env, body)
 
     def short_of_reference(keep_y: bool) -> np.ndarray:
         tcp = env.robot.tcp_pose()[0]
@@ -132,7 +139,7 @@ def _slide_to(env: TabletopEnv, body: str, reference: str) -> Iterator[Reach | G
     yield Reach(lambda: short_of_reference(keep_y=True))
     yield Reach(lambda: short_of_reference(keep_y=False))
     yield Gripper(open=True)
-    yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+    yield _lift(env)
 
 
 def _turn_across(env: TabletopEnv, sheet: str) -> float:
@@ -156,8 +163,7 @@ def _close_lid(env: TabletopEnv, lid: str) -> Iterator[Reach | Gripper]:
     """Close the fingers into a paddle, come down behind the open lid and push it past upright."""
     hinge, rotation = env.robot.body_pose(lid)
     top_edge = hinge + rotation @ np.array([-2 * LID_HALF[0], 0, 0])
-    base_x = env.robot.body_pose(env.episode.target)[1][:, 0]
-    away = base_x * np.array([1, 1, 0]) / np.linalg.norm(base_x[:2])  # from the lid's front to its hinge, level
+    away = env.robot.heading(env.episode.target)  # from the lid's front to its hinge
     behind = top_edge + 0.06 * away
     yield Gripper(open=False)
     yield Reach(lambda: np.array([*behind[:2], top_edge[2] + 0.06]))
@@ -166,18 +172,10 @@ def _close_lid(env: TabletopEnv, lid: str) -> Iterator[Reach | Gripper]:
 
 
 def _pull_back_and_let_go(env: TabletopEnv, car: str) -> Iterator[Reach | Gripper]:
+    yield from _grasp(env, car)
+    yield Reach(lambda: env.robot.tcp_pose()[0] - 0.08 * env.robot.heading(car))
     yield Gripper(open=True)
-    yield _above(env, car, SAFE_HEIGHT)
-    yield Reach(lambda: np.array([*_position(env, car)[:2], _position(env, car)[2] + 0.005]))
-    yield Gripper(open=False)
-
-    def backwards() -> np.ndarray:
-        heading = env.robot.body_pose(car)[1][:, 0] * np.array([1, 1, 0])
-        return env.robot.tcp_pose()[0] - 0.08 * heading / np.linalg.norm(heading)
-
-    yield Reach(backwards)
-    yield Gripper(open=True)
-    yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], SAFE_HEIGHT]))
+    yield _lift(env)
 
 
 def _press_to_open(env: TabletopEnv, lid: str) -> Iterator[Reach | Gripper]:

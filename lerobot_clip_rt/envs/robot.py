@@ -201,6 +201,11 @@ class TabletopRobot:
     def _geoms_of(self, body: str) -> np.ndarray:
         return np.flatnonzero(np.isin(self.model.geom_bodyid, self._parts_of(body)))
 
+    def heading(self, name: str) -> np.ndarray:
+        """The body's x axis, levelled and of unit length: where a car or a laptop points."""
+        level = self.body_pose(name)[1][:, 0] * np.array([1, 1, 0])
+        return level / np.linalg.norm(level)
+
     def turn_body(self, name: str, yaw: float) -> None:
         """Turn a free body about the vertical to ``yaw`` where it stands (before the physics runs)."""
         adr = self.model.jnt_qposadr[self.model.body(name).jntadr[0]]

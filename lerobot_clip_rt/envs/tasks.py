@@ -295,16 +295,17 @@ class PullTask(Task):
         extra, colors = _fixtures_and_distractors(robot, rng, ("tissue", "tissue_box"), ("tissue_box",), distractors)
         box_xy, *others = _placements(rng, 1 + len(extra))
         yaw = float(rng.uniform(0, np.pi))
-        quat = np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
-        robot.set_body_pose("tissue_box", np.array([*box_xy, TISSUE_BOX_HALF[2] + 0.001]), quat)
-        robot.set_body_pose("tissue", np.array([*box_xy, 2 * WALL + TISSUE_HALF[2] + 0.001]), quat)  # on the floor
+        robot.set_body_pose("tissue_box", np.array([*box_xy, TISSUE_BOX_HALF[2] + 0.001]))
+        robot.set_body_pose("tissue", np.array([*box_xy, 2 * WALL + TISSUE_HALF[2] + 0.001]))  # on the floor
+        for body in ("tissue_box", "tissue"):
+            robot.turn_body(body, yaw)
         for body, xy in zip(extra, others, strict=True):
             robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
-        episode = Episode(instruction="pull out the tissue", target="tissue", reference="tissue_box")
+        episode = Episode(instruction=self.instruction(None), target="tissue", reference="tissue_box")
         episode.colors = {**colors, "tissue": "white"}
         return episode
 
-    def instruction(self, episode: Episode) -> str:
+    def instruction(self, episode: Episode | None) -> str:
         return "pull out the tissue"
 
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
@@ -324,16 +325,15 @@ class CloseLaptopTask(Task):
         extra, colors = _fixtures_and_distractors(robot, rng, ("laptop",), (), distractors)
         robot.set_color("laptop", (0.3, 0.3, 0.32, 1))
         laptop = np.array([rng.uniform(0.45, 0.55), rng.uniform(-0.15, 0.15)])
-        yaw = float(np.pi + rng.uniform(-0.2, 0.2))  # the hinge on the robot's side
-        robot.set_body_pose("laptop", np.array([*laptop, LAPTOP_HALF[2] + 0.001]),
-                            np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]))  # fmt: skip
+        robot.set_body_pose("laptop", np.array([*laptop, LAPTOP_HALF[2] + 0.001]))
+        robot.turn_body("laptop", float(np.pi + rng.uniform(-0.2, 0.2)))  # the hinge on the robot's side
         robot.set_joint_position("laptop_lid", LID_OPEN_RAD)
         _place_clear_of(robot, rng, extra, laptop)
-        episode = Episode(instruction="close the laptop", target="laptop")
+        episode = Episode(instruction=self.instruction(None), target="laptop")
         episode.colors = {"laptop": "grey", **colors}
         return episode
 
-    def instruction(self, episode: Episode) -> str:
+    def instruction(self, episode: Episode | None) -> str:
         return "close the laptop"
 
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
@@ -366,9 +366,7 @@ class PlayCarTask(Task):
 
     def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
         progress, car = episode.progress, episode.target
-        position, rotation = robot.body_pose(car)
-        heading = rotation[:, 0] * np.array([1, 1, 0])
-        heading /= np.linalg.norm(heading)
+        position, heading = robot.body_pose(car)[0], robot.heading(car)
         if robot.attached == car:
             progress.setdefault("grasped_at", position)
             backwards = -(position - progress["grasped_at"]) @ heading
@@ -407,11 +405,11 @@ class OpenTrashcanTask(Task):
         robot.set_joint_position("trash_bin_lid", 0.0)
         robot.set_joint_spring("trash_bin_lid", stiffness=20.0, rest=0.0)
         _place_clear_of(robot, rng, extra, can)
-        episode = Episode(instruction="open the trashcan", target="trash_bin")
+        episode = Episode(instruction=self.instruction(None), target="trash_bin")
         episode.colors = colors
         return episode
 
-    def instruction(self, episode: Episode) -> str:
+    def instruction(self, episode: Episode | None) -> str:
         return "open the trashcan"
 
     def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
