@@ -69,8 +69,28 @@ def test_augmentation_is_seeded_and_diverse():
     assert any(first != [s.action.tolist() for s in augment(DEMO, random.Random(k))] for k in range(2, 6))
 
 
+def test_the_rewalk_takes_the_largest_steps_in_a_new_order_and_keeps_the_demo_near_waypoints():
+    actions = np.stack([_a(t) for t in ["move arm forward by 10cm", "move arm to the left by 10cm",
+                                        "move arm forward by 10cm", "move arm forward by 5cm",
+                                        "move arm forward by 1cm", "move arm to the left by 1cm",
+                                        "move arm forward by 1cm"]])  # fmt: skip
+    orders = set()
+    for seed in range(10):
+        steps = augment(actions, random.Random(seed))
+        rewalk = [s.action for s in steps if s.kind == "diversify"]
+        # The first 4 steps (forward 25 cm, left 10 cm) in the fewest steps of S: 10 + 10 + 5 and 10.
+        assert sorted(np.abs(a[:3]).sum().round(3) for a in rewalk) == [0.05, 0.1, 0.1, 0.1]
+        orders.add(tuple(int(np.flatnonzero(a[:3])[0]) for a in rewalk))
+        # The last FINE_ACTIONS steps are the demo's, each right after a recovery that is recorded.
+        kinds = [s.kind for s in steps]
+        assert kinds[-9:] == ["deviation", "recovery", "fine"] * 3
+        np.testing.assert_array_equal(np.stack([s.action for s in steps if s.kind == "fine"]), actions[-3:])
+    assert len(orders) > 1, "the re-walk's order should vary with the seed"
+
+
 def test_free_form_remainders_keep_sums_and_get_text():
-    demo = np.array([[0.034, 0, 0, 0, 0, 0, 0, -1], [0, 0, 0, 0, 0, 1.0472, 0, -1]], dtype=np.float32)
+    demo = np.array([[0.034, 0, 0, 0, 0, 0, 0, -1]] + [[0.01, 0, 0, 0, 0, 0, 0, -1]] * 3
+                    + [[0, 0, 0, 0, 0, 1.0472, 0, -1]], dtype=np.float32)  # fmt: skip
     steps = augment(demo, random.Random(0))
     np.testing.assert_allclose(segment_sums(steps)[0], demo[:, :7].sum(axis=0), atol=1e-6)
     texts = [supervision_for(s.action, random.Random(0)) for s in steps if s.recorded]

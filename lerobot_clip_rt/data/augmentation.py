@@ -1,15 +1,23 @@
 """Stochastic trajectory augmentation (STA), Algorithm 1 of the paper's Appendix E.
 
 A demo is cut into segments at *waypoints*: a gripper change, or a reversal of the cumulative
-progress along any axis. Each segment's summed translation is re-walked with steps drawn from
-S = {1, 5, 10} cm (*diversification*); once the remainder is small, the robot is pushed off
-course by a deviation and brought back by its reversal (*recovery*: only the reversal is
-recorded, the deviation is not); the segment's summed rotations are appended at its end.
+progress along any axis. The start of each segment is re-walked in a new order of steps from
+S = {1, 5, 10} cm (*diversification*); its last ``FINE_ACTIONS`` steps, those close to the
+waypoint, are the demo's own, each preceded by a deviation that pushes the gripper off course
+and the deviation's reversal (*recovery*: only the reversal is recorded); the re-walked part's
+rotations follow its translation. Every segment's summed motion is preserved exactly.
 
-One deliberate difference from Algorithm 1, which samples all three axes in one step: here
-each step moves along one axis. A CLIP-RT training frame needs one language supervision, and
-only a single-axis step is a primitive with one ("move arm to the left by 5cm"). The
-per-segment sums are preserved exactly, as in the paper.
+Where this differs from Algorithm 1, and why (measured in the README, *Why STA is built this way*):
+
+* Each step moves along one axis. A CLIP-RT training frame needs one language supervision, and
+  only a single-axis step is a primitive with one ("move arm to the left by 5cm").
+* The re-walk takes each axis's distance in the largest steps of S that fit (10 cm steps, then
+  5, then 1) and shuffles their order, instead of drawing every step's size uniformly from the
+  sizes that fit. Uniform draws make 1 cm the most frequent label in every view (1 cm always
+  fits; near a waypoint it is the only size that does), and a policy trained on them creeps.
+* Near a waypoint the demo's own steps are kept, with a recovery before each, as the authors'
+  release does (its last three actions of a segment). Their precision is what the task needs
+  there; re-walking them in 1 cm steps replaced it with labels the camera cannot tell apart.
 
 The augmented actions are executed in the sim, so every recorded state has its real image;
 trajectories the sim cannot execute (workspace clipping, collisions) are reported and dropped.
@@ -47,8 +55,8 @@ from lerobot_clip_rt.vocabulary import (
 STEP_SIZES_M = (0.01, 0.05, 0.1)
 """S of Algorithm 1."""
 EPSILON_M = 1e-6
-RECOVERY_THRESHOLD_M = 0.06
-"""Recovery happens once per segment, when the remaining translation is shorter than this."""
+FINE_ACTIONS = 3
+"""The demo's own last steps of each segment, kept as they are, each after a recovery."""
 ARM_STILL = 1e-6
 MAX_REACH_ERROR_M = 0.01
 """A step that ends farther than this from its commanded pose was blocked by a collision."""
@@ -58,7 +66,8 @@ MAX_REACH_ERROR_M = 0.01
 class AugmentedStep:
     action: np.ndarray
     kind: str
-    """``diversify``, ``deviation`` (executed, never recorded), ``recovery``, ``rotation``, ``gripper``."""
+    """``diversify``, ``fine`` (the demo's step), ``deviation`` (executed, never recorded), ``recovery``,
+    ``rotation``, ``gripper``."""
     segment: int
 
     @property
@@ -110,6 +119,20 @@ def _rotation_steps(total: float) -> list[float]:
     return [float(np.copysign(s, total)) for s in steps]
 
 
+def _largest_steps(distance: np.ndarray) -> list[tuple[int, float]]:
+    """(axis, signed step) covering each axis's distance in the largest sizes of S, then the remainder."""
+    steps = []
+    for axis, value in enumerate(distance):
+        left = abs(float(value))
+        for size in sorted(STEP_SIZES_M, reverse=True):
+            count = int((left + 1e-9) // size)
+            steps += [(axis, float(np.copysign(size, value)))] * count
+            left -= count * size
+        if left > EPSILON_M:
+            steps.append((axis, float(np.copysign(left, value))))
+    return steps
+
+
 def augment(actions: np.ndarray, rng: random.Random) -> list[AugmentedStep]:
     """One augmented trajectory for a demo's (T, 8) actions."""
     actions = np.asarray(actions, dtype=np.float64)
@@ -118,30 +141,22 @@ def augment(actions: np.ndarray, rng: random.Random) -> list[AugmentedStep]:
         if end - start == 1 and is_gripper_event(actions[start]):
             out.append(AugmentedStep(actions[start].astype(np.float32), "gripper", segment))
             continue
-        total = actions[start:end, :7].sum(axis=0)
-        remaining = total[:3].copy()
-        recovered = False
-        while np.linalg.norm(remaining) > EPSILON_M:
-            choices = [(i, s) for i in range(3) for s in STEP_SIZES_M if s <= abs(remaining[i]) + 1e-9]
-            if not choices:  # a remainder below 1 cm: walk it exactly, axis by axis
-                for i in np.flatnonzero(np.abs(remaining) > EPSILON_M):
-                    out.append(AugmentedStep(_single_axis(int(i), remaining[i]), "diversify", segment))
-                break
-            axis = rng.choice(sorted({i for i, _ in choices}))
-            size = rng.choice([s for i, s in choices if i == axis])
-            value = float(np.copysign(size, remaining[axis]))
-            out.append(AugmentedStep(_single_axis(axis, value), "diversify", segment))
-            remaining[axis] -= value
-            if not recovered and EPSILON_M < np.linalg.norm(remaining) < RECOVERY_THRESHOLD_M:
-                deviation = _deviation(remaining, rng)
-                out.append(AugmentedStep(deviation, "deviation", segment))
+        fine_start = max(start, end - FINE_ACTIONS)
+        rewalked = actions[start:fine_start, :7].sum(axis=0)
+        steps = _largest_steps(rewalked[:3])
+        rng.shuffle(steps)
+        out += [AugmentedStep(_single_axis(axis, value), "diversify", segment) for axis, value in steps]
+        for dim in range(3, 7):
+            for angle in _rotation_steps(rewalked[dim]) if abs(rewalked[dim]) > 1e-6 else []:
+                out.append(AugmentedStep(_single_axis(dim, angle), "rotation", segment))
+        for t in range(fine_start, end):
+            to_waypoint = actions[t:end, :3].sum(axis=0)
+            if np.linalg.norm(to_waypoint) > EPSILON_M:
+                deviation = _deviation(to_waypoint, rng)
                 recovery = -deviation
                 recovery[7] = GRIPPER_KEEP
-                out.append(AugmentedStep(recovery, "recovery", segment))
-                recovered = True
-        for dim in range(3, 7):
-            for angle in _rotation_steps(total[dim]) if abs(total[dim]) > 1e-6 else []:
-                out.append(AugmentedStep(_single_axis(dim, angle), "rotation", segment))
+                out += [AugmentedStep(deviation, "deviation", segment), AugmentedStep(recovery, "recovery", segment)]
+            out.append(AugmentedStep(actions[t].astype(np.float32), "fine", segment))
     return out
 
 
