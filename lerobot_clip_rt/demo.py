@@ -30,6 +30,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -86,6 +87,8 @@ class DemoConfig:
     seed: int = 0
     # Rerun every stage instead of reusing the finished ones.
     redo: bool = False
+    # Processes for the single-threaded stages (scripted teleop, STA, evaluation); training uses every core.
+    workers: int = field(default_factory=lambda: os.cpu_count() or 1)
 
     def __post_init__(self) -> None:
         self.tasks = expand_task_sets(self.tasks)
@@ -119,9 +122,9 @@ def _bin(name: str) -> str:
     return str(Path(sys.executable).parent / name)
 
 
-def _stream(command: list[str], log: Path, total: int | None, desc: str) -> None:
+def _stream(command: list[str], log: Path, total: int | None, desc: str, extra_env: dict | None = None) -> None:
     """Run a LeRobot CLI, keep its full output in ``log``, show a progress bar from its step logs."""
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled"}
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", **(extra_env or {})}
     with log.open("w") as sink, tqdm(total=total, desc=desc, unit="step") as bar:
         process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         for line in process.stdout:
@@ -146,11 +149,12 @@ def _subset(source: Path, target: Path, demos_per_task: int) -> None:
 def run_demo(config: DemoConfig) -> dict:
     stages = Stages(config.output, config.redo)
     size = config.image_size
-    teleop = teleop_stage(stages, config.tasks, config.demos_per_task, config.seed, size, config.distractors, "1/6")
+    teleop = teleop_stage(stages, config.tasks, config.demos_per_task, config.seed, size, config.distractors, "1/6",
+                          config.workers)  # fmt: skip
     sta = stages.run(
         "sta",
         lambda d: augment_demos(AugmentConfig(input=teleop, output=d, per_demo=config.sta_per_demo, seed=config.seed,
-                                              image_size=size)),
+                                              image_size=size, workers=config.workers)),
         title=f"2/6 stochastic trajectory augmentation, {config.sta_per_demo} per demo",
     )  # fmt: skip
 
@@ -201,18 +205,20 @@ def run_demo(config: DemoConfig) -> dict:
         for task in config.tasks:
             checkpoints[f"single_{task}"] = train(f"single_{task}", dataset(f"single_{task}", [teleop, sta], [task]))
 
-    results: dict[str, dict[str, float]] = {"random": {}}
+    # Every evaluation is a single-threaded rollout: run config.workers of them at once.
+    jobs: dict[tuple[str, str], Callable[[], float]] = {}
     for task in config.tasks:
-        folder = stages.run(
-            f"eval/random/{task}", lambda d, task=task: _random_baseline(task, d, config), title=f"5/6 random on {task}"
-        )
-        results["random"][task] = float((folder / "success.txt").read_text())
+        jobs["random", task] = lambda task=task: _random_baseline(stages, task, config)
     for name, checkpoint in checkpoints.items():
-        if name.startswith("single_"):
-            task = name.removeprefix("single_")
-            results.setdefault("clip_rt_single", {})[task] = _evaluate(stages, name, checkpoint, task, config)
-            continue
-        results[name] = {task: _evaluate(stages, name, checkpoint, task, config) for task in config.tasks}
+        method, tasks = (("clip_rt_single", [name.removeprefix("single_")]) if name.startswith("single_")
+                         else (name, config.tasks))  # fmt: skip
+        for task in tasks:
+            jobs[method, task] = lambda n=name, c=checkpoint, t=task: _evaluate(stages, n, c, t, config)
+    with ThreadPoolExecutor(config.workers) as pool:
+        futures = {key: pool.submit(job) for key, job in jobs.items()}
+        results: dict[str, dict[str, float]] = {}
+        for (method, task), future in futures.items():
+            results.setdefault(method, {})[task] = future.result()
 
     report = config.output / "results.json"
     report.write_text(json.dumps(results, indent=1))
@@ -223,13 +229,13 @@ def run_demo(config: DemoConfig) -> dict:
 
 def teleop_stage(
     stages: Stages, tasks: list[str], demos_per_task: int, seed: int, image_size: int, distractors: int | None,
-    number: str,
+    number: str, workers: int,
 ) -> Path:  # fmt: skip
     """The scripted operator's language teleop on ``tasks`` as stage ``teleop``; returns its folder."""
     return stages.run(
         "teleop",
         lambda d: collect(TeleopConfig(tasks=tasks, episodes=demos_per_task, operator="scripted", output=d, seed=seed,
-                                       image_size=image_size, distractors=distractors)),
+                                       image_size=image_size, distractors=distractors, workers=workers)),
         title=f"{number} scripted language teleop, {demos_per_task} demos x {len(tasks)} tasks",
     )  # fmt: skip
 
@@ -289,7 +295,9 @@ def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, con
             f"--eval.n_episodes={config.eval_episodes}", "--eval.batch_size=1", f"--seed={EVAL_SEED + config.seed}",
             f"--output_dir={folder / 'run'}",
         ]  # fmt: skip
-        _stream(command, folder / "eval.log", None, f"eval {name} on {task}")
+        # One thread per rollout when several run at once (2 cores oversubscribed slow each other tenfold).
+        threads = {"OMP_NUM_THREADS": "1"} if config.workers > 1 else {}
+        _stream(command, folder / "eval.log", None, f"eval {name} on {task}", threads)
         info = json.loads((folder / "run" / "eval_info.json").read_text())
         (folder / "success.txt").write_text(f"{info['overall']['pc_success']}\n")
 
@@ -297,16 +305,22 @@ def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, con
     return float((folder / "success.txt").read_text())
 
 
-def _random_baseline(task: str, folder: Path, config: DemoConfig) -> None:
+def _random_baseline(stages: Stages, task: str, config: DemoConfig) -> float:
     """Uniformly random primitives on the seeds and budgets lerobot-eval uses."""
-    size = config.image_size
-    env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors)
-    rng = random.Random(config.seed)
-    successes = count_successes(
-        env, lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))], config.eval_episodes, EVAL_SEED + config.seed
-    )
-    env.close()
-    (folder / "success.txt").write_text(f"{100.0 * successes / config.eval_episodes}\n")
+
+    def work(folder: Path) -> None:
+        size = config.image_size
+        env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors)
+        rng = random.Random(config.seed)
+        successes = count_successes(
+            env, lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))], config.eval_episodes,
+            EVAL_SEED + config.seed,
+        )  # fmt: skip
+        env.close()
+        (folder / "success.txt").write_text(f"{100.0 * successes / config.eval_episodes}\n")
+
+    folder = stages.run(f"eval/random/{task}", work, title=f"5/6 random on {task}")
+    return float((folder / "success.txt").read_text())
 
 
 def _print_table(results: dict[str, dict[str, float]], tasks: list[str]) -> None:

@@ -16,6 +16,7 @@ with the env's distractors, with paraphrased supervision; it is converted and tr
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,6 +50,8 @@ class PretrainConfig:
     seed: int = 1
     # Rerun every stage instead of reusing the finished ones.
     redo: bool = False
+    # Processes for scripted teleop (one task each); training uses every core.
+    workers: int = field(default_factory=lambda: os.cpu_count() or 1)
 
     def __post_init__(self) -> None:
         unknown = [task for task in self.held_out if task not in TASKS]
@@ -65,7 +68,14 @@ def pretrain(config: PretrainConfig) -> Path:
     stages = Stages(config.output, config.redo, command="pretrain")
     start = time.perf_counter()
     teleop = teleop_stage(
-        stages, config.tasks, config.demos_per_task, config.seed, config.image_size, config.distractors, "1/3"
+        stages,
+        config.tasks,
+        config.demos_per_task,
+        config.seed,
+        config.image_size,
+        config.distractors,
+        "1/3",
+        config.workers,
     )
     dataset = stages.run(
         "dataset",

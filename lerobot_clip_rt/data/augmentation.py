@@ -26,8 +26,11 @@ trajectories the sim cannot execute (workspace clipping, collisions) are reporte
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import random
 import shutil
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -230,6 +233,8 @@ class AugmentConfig:
     seed: int = 0
     # Camera image size (square) that is recorded.
     image_size: int = 128
+    # Demos augmented at once, one process each (the sim is single-threaded).
+    workers: int = 1
 
 
 def augment_demos(config: AugmentConfig) -> dict[str, int]:
@@ -239,31 +244,44 @@ def augment_demos(config: AugmentConfig) -> dict[str, int]:
     the trajectory in flight is removed and the error names the demo, so the output never holds
     a partial episode that looks finished.
     """
-    counts = {"demos": 0, "kept": 0, "dropped": 0, "frames": 0, "existed": 0}
-    reasons: dict[str, int] = {}
-    envs: dict[tuple[str, int | None], TabletopEnv] = {}
     demos = complete_episode_directories(config.input)
     # Rollouts recorded with --record=corrections hold only the corrected steps: nothing to replay.
     replayable = [d for d in demos if episode_meta(d).get("recorded", "all") != "corrections"]
     if len(replayable) < len(demos):
         logging.warning("STA skips %d corrections-only rollout episodes", len(demos) - len(replayable))
+    if config.workers == 1:
+        counts, reasons = _augment_shard(config, replayable, 0)
+    else:  # every trajectory has its own seed and folder: the shards are independent
+        shards = [replayable[i :: config.workers] for i in range(config.workers)]
+        with ProcessPoolExecutor(config.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            results = list(pool.map(_augment_shard, [config] * len(shards), shards, range(len(shards))))
+        counts, reasons = Counter(), Counter()
+        for shard_counts, shard_reasons in results:
+            counts.update(shard_counts)
+            reasons.update(shard_reasons)
+    for reason, n in sorted(reasons.items()):
+        logging.warning("STA dropped %d trajectories: %s", n, reason)
+    return {key: counts[key] for key in ("demos", "kept", "dropped", "frames", "existed")}
+
+
+def _augment_shard(config: AugmentConfig, demos: list[Path], position: int) -> tuple[Counter, Counter]:
+    counts, reasons = Counter(), Counter()
+    envs: dict[tuple[str, int | None], TabletopEnv] = {}
     try:
-        for directory in tqdm(replayable, desc="STA", unit="demo"):
+        for directory in tqdm(demos, desc="STA", unit="demo", position=position):
             _augment_demo(config, directory, envs, counts, reasons)
     finally:
         for env in envs.values():
             env.close()
-    for reason, n in sorted(reasons.items()):
-        logging.warning("STA dropped %d trajectories: %s", n, reason)
-    return counts
+    return counts, reasons
 
 
 def _augment_demo(
     config: AugmentConfig,
     directory: Path,
     envs: dict[tuple[str, int | None], TabletopEnv],
-    counts: dict[str, int],
-    reasons: dict[str, int],
+    counts: Counter,
+    reasons: Counter,
 ) -> None:
     meta = episode_meta(directory)
     if "seed" not in meta or "task" not in meta:
@@ -295,7 +313,7 @@ def _augment_demo(
         if report.failure is not None:
             shutil.rmtree(target)
             counts["dropped"] += 1
-            reasons[report.failure] = reasons.get(report.failure, 0) + 1
+            reasons[report.failure] += 1
             continue
         writer.finish(steps=report.recorded)
         counts["kept"] += 1

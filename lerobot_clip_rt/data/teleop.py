@@ -14,9 +14,11 @@ folder (``raw/task_<i>``, the authors' layout) names its task in ``task.json``.
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 import random
 import shutil
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -59,6 +61,8 @@ class TeleopConfig:
     distractors: int | None = None
     # Scripted collection gives up on a task after this many failed episodes in a row.
     max_failures: int = 20
+    # Scripted collection: tasks collected at once, one process each (the sim is single-threaded).
+    workers: int = 1
 
     def __post_init__(self) -> None:
         self.tasks = expand_task_sets(self.tasks)
@@ -71,6 +75,8 @@ class TeleopConfig:
             raise ConfigError("--operator must be 'human' or 'scripted'")
         if self.translator not in ("offline", "llm"):
             raise ConfigError("--translator must be 'offline' or 'llm'")
+        if self.workers < 1 or (self.workers > 1 and self.operator != "scripted"):
+            raise ConfigError("--workers must be >= 1, and above 1 only with --operator=scripted")
 
 
 def make_translator(config: TeleopConfig) -> Translator:
@@ -115,18 +121,30 @@ class HumanConsole:
 
 
 def collect(config: TeleopConfig) -> dict[str, dict[str, int]]:
-    """Collect until every task has ``config.episodes`` complete episodes; returns counts per task."""
+    """Collect until every task has ``config.episodes`` complete episodes; returns counts per task.
+
+    Scene seeds depend only on the task and on the episodes already kept, so parallel
+    collection (``config.workers``) records the same episodes as a serial one.
+    """
+    tasks = list(enumerate(config.tasks))
+    if config.workers == 1:
+        return {task: _collect_task(config, index, task) for index, task in tasks}
+    with ProcessPoolExecutor(config.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {task: pool.submit(_collect_task, config, index, task) for index, task in tasks}
+        return {task: future.result() for task, future in futures.items()}
+
+
+def _collect_task(config: TeleopConfig, task_index: int, task: str) -> dict[str, int]:
     translator = make_translator(config)
-    report: dict[str, dict[str, int]] = {}
-    for task_index, task in enumerate(config.tasks):
-        size = config.image_size
-        env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors)
-        folder = claim_task_folder(config.output, task_index, task)
-        done = count_complete(folder)
-        stats = {"kept": done, "existed": done, "failed": 0}
-        seed = config.seed * 100_000 + task_index * 10_000 + done
-        progress = tqdm(total=config.episodes, initial=done, desc=f"teleop {task}", unit="episode")
-        failures_in_a_row = 0
+    size = config.image_size
+    env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors)
+    folder = claim_task_folder(config.output, task_index, task)
+    done = count_complete(folder)
+    stats = {"kept": done, "existed": done, "failed": 0}
+    seed = config.seed * 100_000 + task_index * 10_000 + done
+    progress = tqdm(total=config.episodes, initial=done, desc=f"teleop {task}", unit="episode", position=task_index)
+    failures_in_a_row = 0
+    try:
         while stats["kept"] < config.episodes:
             directory = next_free_episode(folder)
             env.reset(seed=seed)
@@ -136,8 +154,6 @@ def collect(config: TeleopConfig) -> dict[str, dict[str, int]]:
                 outcome = _run(config, env, translator, writer, seed)
             except (OperatorQuit, KeyboardInterrupt):
                 shutil.rmtree(directory)  # the unfinished episode; finished ones are kept
-                progress.close()
-                env.close()
                 raise OperatorQuit from None
             seed += 1
             if config.operator == "scripted" and not outcome.success:
@@ -151,10 +167,10 @@ def collect(config: TeleopConfig) -> dict[str, dict[str, int]]:
             writer.finish(success=outcome.success, steps=outcome.steps, refused=outcome.refused)
             stats["kept"] += 1
             progress.update(1)
+    finally:
         progress.close()
         env.close()
-        report[task] = stats
-    return report
+    return stats
 
 
 def _run(
