@@ -17,6 +17,7 @@ from lerobot_clip_rt.data.augmentation import (
     segment_sums,
 )
 from lerobot_clip_rt.data.episodes import episode_directories, episode_meta, read_episode
+from lerobot_clip_rt.data.teleop import TeleopConfig, collect
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary, supervision_for
 
 
@@ -115,3 +116,18 @@ def test_a_rerun_reports_existing_trajectories_and_redoes_nothing(collected):
     counts = augment_demos(AugmentConfig(input=collected / "teleop", output=collected / "sta", per_demo=2))
     assert counts["kept"] == counts["existed"] == len(episode_directories(collected / "sta")) > 0
     assert counts["frames"] == 0
+
+
+def test_parallel_collection_and_sta_record_what_a_serial_run_does(collected, tmp_path):
+    """The ``collected`` fixture ran serially; the same configs on two processes give the same episodes."""
+    collect(TeleopConfig(tasks=["point", "pick"], episodes=2, operator="scripted", output=tmp_path / "teleop",
+                         workers=2))  # fmt: skip
+    counts = augment_demos(AugmentConfig(input=tmp_path / "teleop", output=tmp_path / "sta", per_demo=2, workers=2))
+    assert counts["demos"] == 4 and counts["kept"] + counts["dropped"] == 8
+    for stage in ("teleop", "sta"):
+        serial, parallel = episode_directories(collected / stage), episode_directories(tmp_path / stage)
+        assert [d.relative_to(collected) for d in serial] == [d.relative_to(tmp_path) for d in parallel]
+        for a, b in zip(serial, parallel, strict=True):
+            steps_a, steps_b = read_episode(a), read_episode(b)
+            assert [s.supervision for s in steps_a] == [s.supervision for s in steps_b]
+            np.testing.assert_array_equal([s.action for s in steps_a], [s.action for s in steps_b])
