@@ -92,6 +92,8 @@ class DemoConfig:
 
     def __post_init__(self) -> None:
         self.tasks = expand_task_sets(self.tasks)
+        if self.workers < 1:
+            raise ConfigError("--workers must be >= 1")
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown:
             raise ConfigError(f"unknown methods {unknown}; choose from {', '.join(METHODS)}")

@@ -48,7 +48,7 @@ from lerobot_clip_rt.data.episodes import (
 )
 from lerobot_clip_rt.data.session import step_and_record
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
-from lerobot_clip_rt.errors import parse_config
+from lerobot_clip_rt.errors import ConfigError, parse_config
 from lerobot_clip_rt.vocabulary import (
     GRIPPER_KEEP,
     ROTATION_STEPS_RAD,
@@ -235,6 +235,10 @@ class AugmentConfig:
     image_size: int = 128
     # Demos augmented at once, one process each (the sim is single-threaded).
     workers: int = 1
+
+    def __post_init__(self) -> None:
+        if self.per_demo < 0 or self.workers < 1:
+            raise ConfigError("--per_demo must be >= 0 and --workers >= 1")
 
 
 def augment_demos(config: AugmentConfig) -> dict[str, int]:
