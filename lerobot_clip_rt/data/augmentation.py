@@ -254,15 +254,15 @@ def augment_demos(config: AugmentConfig) -> dict[str, int]:
     if len(replayable) < len(demos):
         logging.warning("STA skips %d corrections-only rollout episodes", len(demos) - len(replayable))
     if config.workers == 1:
-        counts, reasons = _augment_shard(config, replayable, 0)
+        results = [_augment_shard(config, replayable, 0)]
     else:  # every trajectory has its own seed and folder: the shards are independent
         shards = [replayable[i :: config.workers] for i in range(config.workers)]
         with ProcessPoolExecutor(config.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             results = list(pool.map(_augment_shard, [config] * len(shards), shards, range(len(shards))))
-        counts, reasons = Counter(), Counter()
-        for shard_counts, shard_reasons in results:
-            counts.update(shard_counts)
-            reasons.update(shard_reasons)
+    counts, reasons = Counter(), Counter()
+    for shard_counts, shard_reasons in results:
+        counts.update(shard_counts)
+        reasons.update(shard_reasons)
     for reason, n in sorted(reasons.items()):
         logging.warning("STA dropped %d trajectories: %s", n, reason)
     return {key: counts[key] for key in ("demos", "kept", "dropped", "frames", "existed")}
