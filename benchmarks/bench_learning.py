@@ -68,8 +68,8 @@ class Classifier(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         if self.training:
-            images = torch.stack([self.crop(image) for image in images])
-        return self.head(self.visual(images))
+            images = self.crop(images)
+        return self.head(self.visual(images.contiguous(memory_format=torch.channels_last)))
 
 
 def train(method: str, frames: ScriptedFrames, images: torch.Tensor, args: argparse.Namespace) -> nn.Module:

@@ -83,9 +83,21 @@ class ClipBackbone(nn.Module):
         if logit_bias_init is not None:  # open_clip zero-fills a bias a CLIP checkpoint lacks
             with torch.no_grad():
                 self.clip.logit_bias.fill_(logit_bias_init)
+        # oneDNN's convolutions run about a quarter faster on NHWC than on NCHW tensors on a CPU
+        # (clip-rt-tiny's ResNet tower, forward and backward); a ViT tower has one convolution.
+        self.clip.visual.to(memory_format=torch.channels_last)
         self.tokenizer = open_clip.get_tokenizer(model_name)
         self.instruction_prompt = instruction_prompt
         self._text_cache: dict[tuple[bool, tuple[str, ...]], Tensor] = {}
+        self._token_cache: dict[str, Tensor] = {}
+        # open_clip's CLIP text tower with a causal mask, argmax (end-of-text) pooling and
+        # SimpleTokenizer's zero padding: the case where trailing padding can be skipped exactly.
+        self._trims_padding = (
+            isinstance(self.clip, open_clip.CLIP)
+            and isinstance(self.tokenizer, open_clip.tokenizer.SimpleTokenizer)
+            and self.clip.text_pool_type == "argmax"
+            and self.clip.attn_mask is not None
+        )
         self.register_load_state_dict_post_hook(lambda module, _keys: module.invalidate_cache())
 
     @property
@@ -131,17 +143,45 @@ class ClipBackbone(nn.Module):
 
     def encode_image(self, images: Tensor) -> Tensor:
         """Raw (unnormalised) image embeddings of CLIP-preprocessed images (B, 3, S, S)."""
-        return self.clip.encode_image(images)
+        return self.clip.encode_image(images.contiguous(memory_format=torch.channels_last))
 
     def encode_text(self, texts: list[str]) -> Tensor:
         """Raw text embeddings; each distinct string is encoded once."""
         unique = list(dict.fromkeys(texts))
         device = self.clip.logit_scale.device
-        embeddings = self.clip.encode_text(self.tokenizer(unique).to(device))
+        tokens = self._tokenize(unique).to(device)
+        embeddings = self._encode_tokens_trimmed(tokens) if self._trims_padding else self.clip.encode_text(tokens)
         if len(unique) == len(texts):
             return embeddings
         position = {text: i for i, text in enumerate(unique)}
         return embeddings[torch.tensor([position[t] for t in texts], device=device)]
+
+    def _tokenize(self, texts: list[str]) -> Tensor:
+        """Token ids, (N, context_length); each string goes through the BPE tokenizer once.
+
+        Training sees the same few hundred texts every step, and tokenizing them anew cost
+        about as much as a tenth of a CPU training step.
+        """
+        new = [text for text in texts if text not in self._token_cache]
+        if new:
+            self._token_cache.update(zip(new, self.tokenizer(new), strict=True))
+        return torch.stack([self._token_cache[text] for text in texts])
+
+    def _encode_tokens_trimmed(self, tokens: Tensor) -> Tensor:
+        """open_clip's ``CLIP.encode_text`` on the token columns before the batch's common padding.
+
+        The text tower's attention is causal and it pools at the end-of-text token, so padding
+        after the longest text changes nothing; the motion texts use 12 of clip-rt-tiny's 32
+        positions, and skipping the rest halves the text tower's training cost.
+        """
+        clip = self.clip
+        length = int(tokens.ne(0).any(dim=0).nonzero().max()) + 1
+        tokens = tokens[:, :length]
+        cast_dtype = clip.transformer.get_cast_dtype()
+        x = clip.token_embedding(tokens).to(cast_dtype) + clip.positional_embedding[:length].to(cast_dtype)
+        x = clip.ln_final(clip.transformer(x, attn_mask=clip.attn_mask[:length, :length]))
+        x = x[torch.arange(len(x), device=x.device), tokens.argmax(dim=-1)]
+        return clip.text_projection(x) if isinstance(clip.text_projection, nn.Linear) else x @ clip.text_projection
 
     def encode_instructions(self, instructions: list[str]) -> Tensor:
         return self.encode_text([self.prompt(i) for i in instructions])
