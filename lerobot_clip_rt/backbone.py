@@ -83,9 +83,6 @@ class ClipBackbone(nn.Module):
         if logit_bias_init is not None:  # open_clip zero-fills a bias a CLIP checkpoint lacks
             with torch.no_grad():
                 self.clip.logit_bias.fill_(logit_bias_init)
-        # oneDNN's convolutions run about a quarter faster on NHWC than on NCHW tensors on a CPU
-        # (clip-rt-tiny's ResNet tower, forward and backward); a ViT tower has one convolution.
-        self.clip.visual.to(memory_format=torch.channels_last)
         self.tokenizer = open_clip.get_tokenizer(model_name)
         self.instruction_prompt = instruction_prompt
         self._text_cache: dict[tuple[bool, tuple[str, ...]], Tensor] = {}
@@ -142,7 +139,12 @@ class ClipBackbone(nn.Module):
         return self.instruction_prompt.format(instruction=instruction.strip().lower())
 
     def encode_image(self, images: Tensor) -> Tensor:
-        """Raw (unnormalised) image embeddings of CLIP-preprocessed images (B, 3, S, S)."""
+        """Raw (unnormalised) image embeddings of CLIP-preprocessed images (B, 3, S, S).
+
+        The images go in channels-last: on a CPU oneDNN's convolutions then run clip-rt-tiny's
+        tower's forward and backward pass about a fifth faster. The weights stay in the default
+        layout, which is as fast and which LeRobot's checkpoints (safetensors) require.
+        """
         return self.clip.encode_image(images.contiguous(memory_format=torch.channels_last))
 
     def encode_text(self, texts: list[str]) -> Tensor:

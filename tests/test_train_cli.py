@@ -68,8 +68,8 @@ def test_checkpoint_reloads_and_select_action_returns_lookup_vectors(checkpoint,
     dataset = LeRobotDataset("local/clip_rt_tiny", root=tiny_dataset)
 
     calls = []
-    encode_text = policy.backbone.clip.encode_text
-    policy.backbone.clip.encode_text = lambda tokens, **kw: calls.append(len(tokens)) or encode_text(tokens, **kw)
+    encode_text = policy.backbone.encode_text
+    policy.backbone.encode_text = lambda texts: calls.append(len(texts)) or encode_text(texts)
 
     policy.reset()
     episode = [i for i in range(len(dataset)) if int(dataset[i]["episode_index"]) == 0]
