@@ -56,10 +56,10 @@ def bench(model: str, steps: int, device: str) -> dict[str, float]:
     batch = {IMAGE_KEY: torch.randn(1, 3, size, size, device=device), "task": ["point at the yellow cup"]}
     backbone = policy.backbone
 
-    def authors_step() -> torch.Tensor:
+    def authors_step() -> torch.Tensor:  # tokenizes and runs open_clip's full-context text tower each step
         image = backbone.encode_image(batch[IMAGE_KEY])
-        instruction = backbone.encode_text([backbone.prompt(batch["task"][0])])
-        primitives = F.normalize(backbone.encode_text(list(policy.vocabulary.texts)), dim=-1)
+        instruction = backbone.clip.encode_text(backbone.tokenizer([backbone.prompt(batch["task"][0])]))
+        primitives = F.normalize(backbone.clip.encode_text(backbone.tokenizer(list(policy.vocabulary.texts))), dim=-1)
         scores = torch.sigmoid(backbone.context(image, instruction) @ primitives.T)
         return policy.action_table[scores.argmax(dim=1)]
 

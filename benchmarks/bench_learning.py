@@ -68,7 +68,7 @@ class Classifier(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         if self.training:
-            images = self.crop(images)
+            images = torch.stack([self.crop(image) for image in images])
         return self.head(self.visual(images.contiguous(memory_format=torch.channels_last)))
 
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import kornia.augmentation
+import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
-from open_clip.utils import to_2tuple
 from torch import Tensor
+from torchvision.transforms import v2
 
 from lerobot_clip_rt.backbone import ClipBackbone
 from lerobot_clip_rt.policies.common.configuration_clip_backbone import ClipBackboneConfig
@@ -38,9 +38,7 @@ class ClipBackbonePolicy(PreTrainedPolicy):
         if config.freeze_token_embedding:
             self.backbone.clip.token_embedding.requires_grad_(False)
         image_size = self.backbone.clip.visual.image_size
-        # One call crops the whole batch, each image its own way: a loop of torchvision crops cost
-        # 16 ms of a 170 ms CPU training step, kornia's 7 ms.
-        self._train_crop = kornia.augmentation.RandomResizedCrop(to_2tuple(image_size), scale=config.train_crop_scale)
+        self._train_crop = v2.RandomResizedCrop(image_size, scale=config.train_crop_scale, antialias=True)
 
     @classmethod
     def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config=None, **kwargs: Any):
@@ -73,7 +71,7 @@ class ClipBackbonePolicy(PreTrainedPolicy):
             return self.backbone.encode_image(images), self.backbone.cached_instructions(_tasks(batch))
         self.backbone.invalidate_cache()
         if self.training:
-            images = self._train_crop(images)
+            images = torch.stack([self._train_crop(image) for image in images])
         return self.backbone.encode_image(images), self.backbone.encode_instructions(_tasks(batch))
 
 
