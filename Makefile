@@ -20,6 +20,7 @@ bench: .venv/.installed
 	.venv/bin/python benchmarks/bench_inference.py
 	.venv/bin/python benchmarks/bench_clip_rt_plus.py
 	.venv/bin/python benchmarks/bench_env.py
+	.venv/bin/python benchmarks/bench_train_step.py
 
 # CIL against a cross-entropy classifier on the same tower (about 25 minutes on 2 cores)
 bench-learning: .venv/.installed
