@@ -27,10 +27,15 @@ from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 IMAGE_KEY = "observation.images.image"
 
 
-def interleaved_median_ms(fns: dict[str, Callable[[], object]], steps: int, warmup: int = 5) -> dict[str, float]:
-    """Median wall time of each function, called in alternation so machine drift hits all alike."""
+def interleaved_median_ms(
+    fns: dict[str, Callable[[], object]], steps: int, warmup: int = 5, grad: bool = False
+) -> dict[str, float]:
+    """Median wall time of each function, called in alternation so machine drift hits all alike.
+
+    Inference timings run without autograd; ``grad=True`` keeps it for training steps.
+    """
     times: dict[str, list[float]] = {name: [] for name in fns}
-    with torch.no_grad():
+    with torch.set_grad_enabled(grad):
         for step in range(warmup + steps):
             for name, fn in fns.items():
                 start = time.perf_counter()

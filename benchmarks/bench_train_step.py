@@ -19,13 +19,12 @@ from __future__ import annotations
 
 import argparse
 import random
-import statistics
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import torch
+from bench_inference import IMAGE_KEY, interleaved_median_ms
 from lerobot.configs.types import FeatureType, PolicyFeature
 
 from lerobot_clip_rt import ClipRTConfig
@@ -33,20 +32,7 @@ from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 from lerobot_clip_rt.supervision import SupervisionTable
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, NUM_PRIMITIVES, sample_paraphrase
 
-IMAGE_KEY = "observation.images.image"
 INSTRUCTIONS = ["point at the red cup", "pick up the blue cup", "knock over the green cup"]
-
-
-def interleaved_median_ms(fns: dict[str, Callable[[], object]], repeats: int, warmup: int = 3) -> dict[str, float]:
-    """Median wall time of each function, called in alternation so machine drift hits all alike."""
-    times: dict[str, list[float]] = {name: [] for name in fns}
-    for repeat in range(warmup + repeats):
-        for name, fn in fns.items():
-            start = time.perf_counter()
-            fn()
-            if repeat >= warmup:
-                times[name].append(time.perf_counter() - start)
-    return {name: 1000 * statistics.median(t) for name, t in times.items()}
 
 
 def step_timings(model: str, batch_size: int, repeats: int) -> dict[str, float]:
@@ -95,6 +81,7 @@ def step_timings(model: str, batch_size: int, repeats: int) -> dict[str, float]:
             "step": step,
         },
         repeats,
+        grad=True,
     )
 
 
