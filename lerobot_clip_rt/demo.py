@@ -312,7 +312,8 @@ def _random_baseline(stages: Stages, task: str, config: DemoConfig) -> float:
 
     def work(folder: Path) -> None:
         size = config.image_size
-        env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors)
+        env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors,
+                          render_observations=False)  # fmt: skip
         rng = random.Random(config.seed)
         successes = count_successes(
             env, lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))], config.eval_episodes,

@@ -122,6 +122,25 @@ def test_task_success_on_a_scripted_success_and_a_failure(task):
     env.close()
 
 
+def test_an_env_without_observation_images_runs_the_same_episode():
+    """The random baseline skips rendering: same physics, same success, a black image."""
+    seeing = TabletopEnv("knock_over", observation_width=32, observation_height=32, distractors=0)
+    blind = TabletopEnv("knock_over", observation_width=32, observation_height=32, distractors=0,
+                        render_observations=False)  # fmt: skip
+    rng = np.random.default_rng(3)
+    seeing.reset(seed=7)
+    observation, _ = blind.reset(seed=7)
+    for action in LOOKUP_TABLE[rng.integers(len(LOOKUP_TABLE), size=6)]:
+        expected, _, success, _, _ = seeing.step(action)
+        observation, _, blind_success, _, _ = blind.step(action)
+        assert blind_success == success
+        np.testing.assert_allclose(observation["agent_pos"], expected["agent_pos"])
+    assert observation["pixels"]["image"].shape == (32, 32, 3) and not observation["pixels"]["image"].any()
+    assert expected["pixels"]["image"].any()
+    seeing.close()
+    blind.close()
+
+
 def test_scenes_are_randomised_by_seed():
     env = TabletopEnv("push")
     instructions = set()

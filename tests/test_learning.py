@@ -66,6 +66,7 @@ def test_clip_rt_tiny_beats_random_primitives_on_point_after_a_short_cil_run():
 
     rng = random.Random(0)
     learned = count_successes(env, clip_rt, EPISODES, EVAL_SEED)
+    env.render_observations = False  # random primitives ignore the image
     chance = count_successes(env, lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))], EPISODES, EVAL_SEED)
     env.close()
     assert learned >= chance + EPISODES // 4, f"CLIP-RT solved {learned}/{EPISODES}, random primitives {chance}"

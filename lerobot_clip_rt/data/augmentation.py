@@ -200,19 +200,25 @@ def execute_in_sim(
 ) -> ExecutionReport:
     """Replay an augmented trajectory from the demo's initial scene, recording each kept step.
 
-    A failing trajectory may leave steps in ``writer``'s folder; the caller discards it.
+    A failing trajectory may leave steps in ``writer``'s folder; the caller discards it. Only the
+    views before recorded steps are rendered (a deviation's is never stored).
     """
-    observation, _ = env.reset(seed=seed)
-    recorded = 0
-    for step in steps:
-        supervision = supervision_for(step.action, rng) if step.recorded else None
-        image = observation["pixels"]["image"]
-        observation, _, _, info = step_and_record(env, step.action, image, writer, supervision, "augmented")
-        if info["clipped"]:
-            return ExecutionReport(recorded, False, f"a {step.kind} step left the workspace")
-        if info["reached_error"] > MAX_REACH_ERROR_M:
-            return ExecutionReport(recorded, False, f"a {step.kind} step was blocked by a collision")
-        recorded += step.recorded
+    try:
+        env.render_observations = bool(steps) and steps[0].recorded
+        observation, _ = env.reset(seed=seed)
+        recorded = 0
+        for i, step in enumerate(steps):
+            supervision = supervision_for(step.action, rng) if step.recorded else None
+            image = observation["pixels"]["image"]
+            env.render_observations = i + 1 < len(steps) and steps[i + 1].recorded
+            observation, _, _, info = step_and_record(env, step.action, image, writer, supervision, "augmented")
+            if info["clipped"]:
+                return ExecutionReport(recorded, False, f"a {step.kind} step left the workspace")
+            if info["reached_error"] > MAX_REACH_ERROR_M:
+                return ExecutionReport(recorded, False, f"a {step.kind} step was blocked by a collision")
+            recorded += step.recorded
+    finally:
+        env.render_observations = True
     success = bool(env.task.success(env.robot, env.episode))
     return ExecutionReport(
         recorded, success, None if success else "the augmented trajectory does not complete the task"

@@ -42,11 +42,15 @@ class TabletopEnv(gym.Env):
         visualization_height: int = 256,
         episode_length: int | None = None,
         distractors: int | None = None,
+        render_observations: bool = True,
     ):
         if task not in TASKS:
             raise ValueError(f"unknown tabletop task '{task}'; choose one of {', '.join(TASKS)}")
         self.task = TASKS[task]
         self.distractors = distractors
+        self.render_observations = render_observations
+        """False leaves the observation image black: half the step's cost, for policies that ignore
+        it (the random-primitive baseline)."""
         self.render_mode = render_mode
         self.episode_length = episode_length or self.task.max_steps
         """Steps before an episode is truncated (None: the task's own budget)."""
@@ -130,7 +134,8 @@ class TabletopEnv(gym.Env):
         return np.concatenate([position, relative, [float(self.robot.gripper_open)]])
 
     def _observation(self) -> dict[str, Any]:
-        return {"pixels": {"image": self.camera_image()}, "agent_pos": self.state()}
+        image = self.camera_image() if self.render_observations else np.zeros((*self._size, 3), dtype=np.uint8)
+        return {"pixels": {"image": image}, "agent_pos": self.state()}
 
     def _info(self, clipped: bool, reached_error: float) -> dict[str, Any]:
         return {
