@@ -1,7 +1,8 @@
 """Tabletop sim throughput per task: env steps/s with rendering, scripted collection episodes/min,
 and how often the scripted operator solves the task (its failed attempts are discarded).
 
-Run: ``MUJOCO_GL=egl .venv/bin/python benchmarks/bench_env.py [--size 128] [--steps 200] [--episodes 10]``
+Run: ``MUJOCO_GL=egl .venv/bin/python benchmarks/bench_env.py [--size 128] [--steps 200] [--episodes 10]
+[--tasks stamp hide]``
 """
 
 from __future__ import annotations
@@ -46,10 +47,11 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=128)
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--tasks", nargs="+", choices=sorted(TASKS), default=list(TASKS))
     args = parser.parse_args()
     print(f"| task | env steps/s ({args.size}x{args.size} render per step) | scripted episodes/min | "
           f"scripted operator solved |\n|---|---|---|---|")  # fmt: skip
-    for task in TASKS:
+    for task in args.tasks:
         rate, failed = scripted_collection(task, args.episodes)
         solved = f"{args.episodes}/{args.episodes + failed}"
         print(f"| {task} | {steps_per_second(task, args.size, args.steps):.1f} | {rate:.1f} | {solved} |")

@@ -18,7 +18,7 @@ from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.demo import DemoConfig
 from lerobot_clip_rt.envs import ClipRTTabletopEnv
 from lerobot_clip_rt.envs.robot import HOME_ROTATION, WORKSPACE_HIGH
-from lerobot_clip_rt.envs.scene import TISSUE_HALF
+from lerobot_clip_rt.envs.scene import BOARD_HALF, ERASER_HALF, STAMP_HALF, TISSUE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import TASK_SETS, TASKS
 from lerobot_clip_rt.errors import ConfigError
@@ -263,7 +263,8 @@ def test_task_sets_name_the_papers_sets():
     common = ["point", "pick", "place", "push", "move", "knock_over", "slide", "pull"]
     assert TeleopConfig(tasks=["common"]).tasks == common
     assert TeleopConfig(tasks=["point", "common"]).tasks == common
-    assert DemoConfig(tasks=["common", "novel"]).tasks == [*common, "close_laptop", "play_car", "open_trashcan"]
+    novel = ["draw_line", "play_car", "close_laptop", "erase_whiteboard", "open_trashcan", "stamp", "hide"]
+    assert DemoConfig(tasks=["common", "novel"]).tasks == [*common, *novel]
     assert sorted(TASK_SETS["common"] + TASK_SETS["novel"]) == sorted(TASKS)
     with pytest.raises(ConfigError, match="or a set"):
         TeleopConfig(tasks=["fly"])
@@ -300,4 +301,134 @@ def test_the_press_to_open_trashcan_opens_only_after_its_lid_is_pressed_down():
     env = TabletopEnv("open_trashcan", observation_width=32, observation_height=32, distractors=0)
     assert not press(-0.01), "coming down to 1 cm above the lid does not unlatch it"
     assert press(0.005), "pressed down and let go, it springs open"
+    env.close()
+
+
+def _seed_with(task: str, accept) -> tuple[TabletopEnv, int]:
+    """An env of ``task`` and the first seed whose episode ``accept(env)`` takes."""
+    env = TabletopEnv(task, observation_width=32, observation_height=32, distractors=0)
+    seed = next(seed for seed in range(100) if env.reset(seed=seed) and accept(env))
+    env.reset(seed=seed)
+    return env, seed
+
+
+@pytest.mark.parametrize("mode", ["next to", "on", "between"])
+def test_the_stamp_prints_where_it_is_pressed_down_and_only_the_right_place_counts(mode):
+    def stamp_at(spot: np.ndarray) -> bool:
+        env.reset(seed=seed)
+        stamp = env.robot.body_pose("stamp")[0]
+        _go(env, np.array([*stamp[:2], 0.15]))
+        _go(env, stamp + np.array([0, 0, 0.005]), gripper=GRIPPER_CLOSE)
+        assert env.robot.attached == "stamp" and env.episode.progress["prints"] == [], "grasping is no press"
+        _go(env, np.array([*spot, 0.15]))
+        surface = env.task.surface_height(env.robot, env.episode, spot)
+        _go(env, np.array([*spot, surface + STAMP_HALF[2] + 0.005 - 0.002]))
+        _go(env, np.array([*spot, 0.15]))
+        assert len(env.episode.progress["prints"]) == 1
+        return env.task.success(env.robot, env.episode)
+
+    env, seed = _seed_with("stamp", lambda env: env.episode.progress["mode"] == mode)
+    assert env.task_description.startswith(f"stamp {mode} the ")
+    reference = env.robot.body_pose(env.episode.reference)[0][:2]
+    other = env.robot.body_pose(env.episode.progress["other"])[0][:2]
+    right = {"next to": _stamp_spot_beside(reference, other), "on": reference, "between": (reference + other) / 2}
+    assert stamp_at(right[mode]), f"{env.task_description}: stamped at the right place"
+    ink = env.robot.model.geom("ink0")
+    assert np.linalg.norm(env.robot.data.geom_xpos[ink.id][:2] - right[mode]) < 0.01, "the print shows where"
+    wrong = reference + 0.5 * (right[mode] - reference) if mode == "next to" else reference + (reference - other) / 2
+    assert not stamp_at(np.clip(wrong, [0.3, -0.3], [0.7, 0.3])), "stamped beside the asked place"
+    env.close()
+
+
+def _stamp_spot_beside(reference: np.ndarray, other: np.ndarray) -> np.ndarray:
+    away = (reference - other) / np.linalg.norm(reference - other)
+    return reference + 0.07 * away
+
+
+def test_hide_needs_the_cup_upside_down_over_the_toy_and_let_go():
+    def put_cup(offset: np.ndarray, release: bool = True) -> bool:
+        env.reset(seed=seed)
+        cup, toy = (env.robot.body_pose(b)[0] for b in (env.episode.target, env.episode.reference))
+        _go(env, np.array([*cup[:2], 0.15]))
+        _go(env, cup + np.array([0, 0, 0.005]), gripper=GRIPPER_CLOSE)
+        _go(env, np.array([*(toy[:2] + offset), 0.15]))
+        tip_to_rim = env.robot.tcp_pose()[0][2] - env.robot.body_pose(env.episode.target)[0][2] + 0.04
+        _go(env, np.array([*(toy[:2] + offset), tip_to_rim + 0.008]), gripper=GRIPPER_OPEN if release else GRIPPER_KEEP)
+        return env.task.success(env.robot, env.episode)
+
+    env, seed = _seed_with("hide", lambda env: True)
+    assert env.task_description.startswith("hide the ") and " toy bear with the " in env.task_description
+    assert env.robot.body_pose(env.episode.target)[1][2, 2] < -0.9, "the cup starts upside down"
+    assert put_cup(np.zeros(2)), "set down over the toy"
+    assert not put_cup(np.array([0.0, 0.08])), "set down beside the toy"
+    assert not put_cup(np.zeros(2), release=False), "still held over it"
+    env.close()
+
+
+def test_the_marker_draws_where_its_tip_touches_the_board_and_the_line_is_judged():
+    env = TabletopEnv("draw_line", observation_width=32, observation_height=32, distractors=0)
+
+    def draw(seed: int, start: np.ndarray, end: np.ndarray, lift_by: float = 0.0) -> bool:
+        env.reset(seed=seed)
+        tip_above_board = env.task.TIP_BELOW_TCP + env.task.board_top(env.robot) - 0.002 + lift_by
+        _go(env, np.array([*start, 0.2]))
+        _go(env, np.array([*start, tip_above_board]))
+        _go(env, np.array([*end, tip_above_board]))
+        _go(env, np.array([*end, 0.2]))
+        return env.task.success(env.robot, env.episode)
+
+    seed = next(s for s in range(100) if env.reset(seed=s) and env.episode.progress["mode"] == "vertically")
+    board, forward, left = env.robot.body_pose("whiteboard")[0][:2], np.array([0.05, 0]), np.array([0, 0.05])
+    assert env.task_description == "draw a line vertically on the whiteboard"
+    assert draw(seed, board - forward, board + forward), "a 10 cm line away from the robot"
+    assert len(env.episode.progress["lines"]) == 1 and env.robot.ink_used >= 1, "it left ink"
+    assert not draw(seed, board - left, board + left), "a horizontal line"
+    assert not draw(seed, board - forward, board + forward, lift_by=0.02), "the tip 2 cm above the board"
+    assert env.episode.progress["lines"] == [] and env.robot.ink_used == 0
+    seed = next(s for s in range(100) if env.reset(seed=s) and env.episode.progress["mode"] == "from")
+    (a, _), (b, _) = env.episode.progress["shapes"].values()
+    assert env.task_description.startswith("draw a line from the ")
+    assert draw(seed, a, b), "from the first shape to the second"
+    assert not draw(seed, b, a), "the other way round"
+    env.close()
+
+
+def test_a_stroke_that_runs_off_the_board_ends_at_its_edge():
+    env = TabletopEnv("draw_line", observation_width=32, observation_height=32, distractors=0)
+    env.reset(seed=0)
+    board, half = env.robot.body_pose("whiteboard")[0][:2], np.array(BOARD_HALF[:2])
+    height = env.task.TIP_BELOW_TCP + env.task.board_top(env.robot) - 0.002
+    _go(env, np.array([*board, 0.2]))
+    _go(env, np.array([*board, height]))
+    _go(env, np.array([board[0], board[1] + half[1] + 0.06, height]))
+    (line,) = env.episode.progress["lines"]
+    np.testing.assert_allclose(line[-1], [board[0], board[1] + half[1]], atol=0.005)
+    env.close()
+
+
+def test_the_eraser_wipes_off_only_the_dots_it_passes_over_on_the_board():
+    env = TabletopEnv("erase_whiteboard", observation_width=32, observation_height=32, distractors=0)
+
+    def wipe(seed: int, y_from: float, y_to: float, above_board: float = -0.002) -> np.ndarray:
+        env.reset(seed=seed)
+        eraser, dots = env.robot.body_pose("eraser")[0], env.episode.progress["dots"]
+        _go(env, np.array([*eraser[:2], 0.15]))
+        _go(env, eraser + np.array([0, 0, 0.005]), gripper=GRIPPER_CLOSE)
+        assert env.robot.attached == "eraser"
+        x = (dots[:, 0].min() + dots[:, 0].max()) / 2
+        _go(env, np.array([x, y_from, 0.15]))
+        tip_to_face = env.robot.tcp_pose()[0][2] - env.robot.body_pose("eraser")[0][2] + ERASER_HALF[2]
+        height = env.robot.body_pose("whiteboard")[0][2] + BOARD_HALF[2]
+        _go(env, np.array([x, y_from, height + tip_to_face + above_board]))
+        _go(env, np.array([x, y_to, height + tip_to_face + above_board]))
+        return env.episode.progress["erased"].copy()
+
+    env.reset(seed=3)
+    dots = env.episode.progress["dots"]
+    low, high = dots[:, 1].min(), dots[:, 1].max()
+    assert env.task_description == "erase the whiteboard"
+    assert wipe(3, low - 0.02, high + 0.02).all() and env.task.success(env.robot, env.episode)
+    half_way = wipe(3, low - 0.02, (low + high) / 2)
+    assert 0 < half_way.sum() < len(dots) and not env.task.success(env.robot, env.episode)
+    assert not wipe(3, low - 0.02, high + 0.02, above_board=0.02).any(), "held 2 cm above the board"
     env.close()

@@ -18,7 +18,7 @@ import numpy as np
 from lerobot_clip_rt.data.episodes import DONE
 from lerobot_clip_rt.data.session import run_episode
 from lerobot_clip_rt.data.translate import OfflineTranslator
-from lerobot_clip_rt.envs.scene import BIN_LID_HALF, DIE_HALF, LID_HALF, TISSUE_HALF
+from lerobot_clip_rt.envs.scene import BIN_LID_HALF, DIE_HALF, LID_HALF, STAMP_HALF, TISSUE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import KIND_OF, REST_HEIGHT
 from lerobot_clip_rt.vocabulary import (
@@ -86,14 +86,17 @@ def _pick(env: TabletopEnv, body: str) -> Iterator[Reach | Gripper]:
     yield _lift(env)
 
 
-def _put_down_on(env: TabletopEnv, plate: str, held: str) -> Iterator[Reach | Gripper]:
-    yield _above(env, plate, SAFE_HEIGHT)
+def _put_down_on(env: TabletopEnv, where: str, held: str, on_top: bool = True) -> Iterator[Reach | Gripper]:
+    """Carry ``held`` over ``where`` and set it down on its top (a plate), or, ``on_top=False``, on the
+    table around it (a cup over a toy): lowered until its bottom is just above, then let go."""
+    yield _above(env, where, SAFE_HEIGHT)
 
-    def just_above_plate() -> np.ndarray:
+    def just_above() -> np.ndarray:
         tip_to_bottom = env.robot.tcp_pose()[0][2] - _position(env, held)[2] + REST_HEIGHT[KIND_OF[held]]
-        return np.array([*_position(env, plate)[:2], _top(env, plate) + tip_to_bottom + 0.008])
+        surface = _top(env, where) if on_top else 0.0
+        return np.array([*_position(env, where)[:2], surface + tip_to_bottom + 0.008])
 
-    yield Reach(just_above_plate)
+    yield Reach(just_above)
     yield Gripper(open=True)
     yield _lift(env)
 
@@ -188,6 +191,71 @@ def _press_to_open(env: TabletopEnv, lid: str) -> Iterator[Reach | Gripper]:
     yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], front[2] + 0.15]))
 
 
+def _stamp_spot(env: TabletopEnv) -> np.ndarray:
+    """Where the stamp task asks for a print: on the plate, at the midpoint, or 7 cm beside the object
+    on the side farthest from the other objects."""
+    progress, reference = env.episode.progress, _position(env, env.episode.reference)[:2]
+    if progress["mode"] == "on":
+        return reference
+    if progress["mode"] == "between":
+        return (reference + _position(env, progress["other"])[:2]) / 2
+    others = [_position(env, b)[:2] for b in env.episode.colors if b not in (env.episode.reference, "stamp")]
+    sides = [reference + 0.07 * np.array(d) for d in ((1, 0), (-1, 0), (0, 1), (0, -1))]
+    return max(sides, key=lambda spot: min((np.linalg.norm(spot - o) for o in others), default=1.0))
+
+
+def _stamp(env: TabletopEnv) -> Iterator[Reach | Gripper]:
+    """Pick the stamp up, bring it over the spot, press its face onto the surface there, lift."""
+    yield from _pick(env, "stamp")
+    yield Reach(lambda: np.array([*_stamp_spot(env), SAFE_HEIGHT]))
+
+    def pressed() -> np.ndarray:
+        spot = _stamp_spot(env)
+        tip_to_face = env.robot.tcp_pose()[0][2] - _position(env, "stamp")[2] + STAMP_HALF[2]
+        return np.array([*spot, env.task.surface_height(env.robot, env.episode, spot) + tip_to_face - 0.002])
+
+    yield Reach(pressed)
+    yield _lift(env)
+
+
+def _draw_line(env: TabletopEnv) -> Iterator[Reach | Gripper]:
+    """Bring the held marker over the line's start, put its tip on the board, move to the end, lift."""
+    progress, board = env.episode.progress, _position(env, "whiteboard")[:2]
+    if progress["mode"] in ("vertically", "horizontally"):
+        half = np.array([0.05, 0.0] if progress["mode"] == "vertically" else [0.0, 0.06])
+        start, end = board - half, board + half
+    else:
+        (start, _), (end, _) = progress["shapes"].values()
+    tip_offset = env.task.TIP_BELOW_TCP  # the tool points down: the tip is this far below the tcp
+    yield Reach(lambda: np.array([*start, SAFE_HEIGHT + 0.05]))
+    yield Reach(lambda: np.array([*start, env.task.board_top(env.robot) + tip_offset - 0.002]))
+    yield Reach(lambda: np.array([*end, env.robot.tcp_pose()[0][2]]))
+    yield _lift(env)
+
+
+def _erase(env: TabletopEnv) -> Iterator[Reach | Gripper]:
+    """Pick the eraser up, put it on the board at one end of the doodle and wipe along it to the other."""
+    yield from _pick(env, "eraser")
+    progress = env.episode.progress
+
+    def remaining() -> np.ndarray:
+        return progress["dots"][~progress["erased"]] if not progress["erased"].all() else progress["dots"]
+
+    def end_of_doodle(first: bool) -> np.ndarray:
+        dots = remaining()
+        y = dots[:, 1].min() - 0.02 if first else dots[:, 1].max() + 0.02
+        return np.array([(dots[:, 0].min() + dots[:, 0].max()) / 2, y])
+
+    def on_board(xy: np.ndarray) -> np.ndarray:
+        tip_to_face = env.robot.tcp_pose()[0][2] - _position(env, "eraser")[2] + REST_HEIGHT["eraser"]
+        return np.array([*xy, _top(env, "whiteboard") + tip_to_face - 0.002])
+
+    yield Reach(lambda: np.array([*end_of_doodle(first=True), SAFE_HEIGHT]))
+    yield Reach(lambda: on_board(end_of_doodle(first=True)))
+    yield Reach(lambda: on_board(end_of_doodle(first=False)))
+    yield _lift(env)
+
+
 def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
     """Sub-goals for the current episode's task."""
     episode, task = env.episode, env.task.name
@@ -218,6 +286,15 @@ def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
         yield from _pull_back_and_let_go(env, target)
     elif task == "open_trashcan":
         yield from _press_to_open(env, "trash_bin_lid")
+    elif task == "draw_line":
+        yield from _draw_line(env)
+    elif task == "erase_whiteboard":
+        yield from _erase(env)
+    elif task == "stamp":
+        yield from _stamp(env)
+    elif task == "hide":
+        yield from _pick(env, target)
+        yield from _put_down_on(env, reference, target, on_top=False)
     else:
         raise ValueError(f"no script for task '{task}'")
 

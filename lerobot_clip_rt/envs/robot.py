@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from lerobot_clip_rt.envs.scene import ARM_JOINTS, FINGER_OPEN, scene_xml
+from lerobot_clip_rt.envs.scene import ARM_JOINTS, FINGER_OPEN, INK_MARKS, scene_xml
 
 HOME_TCP = np.array([0.45, 0.0, 0.25])
 HOME_ROTATION = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -72,6 +72,10 @@ class TabletopRobot:
         self.attached: str | None = None
         self._attach_offset = np.eye(4)
         self.gripper_open = True
+        self._ink = np.array([self.model.geom(f"ink{i}").id for i in range(INK_MARKS)])
+        self._decals = np.array([*self._ink, self.model.geom("circle").id, self.model.geom("square").id])
+        self._decals_hidden = self.model.geom_pos[self._decals].copy()
+        self.ink_used = 0
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         # Closed at the latest when the interpreter exits, while EGL can still free them; left to
         # Renderer.__del__ they end a failed command with "Exception ignored ... EGLError" noise.
@@ -121,7 +125,39 @@ class TabletopRobot:
         self.data.ctrl[6:] = FINGER_OPEN
         self.attached = None
         self.gripper_open = True
+        self.model.geom_pos[self._decals] = self._decals_hidden
+        self.ink_used = 0
         mujoco.mj_forward(self.model, self.data)
+
+    def add_ink(
+        self,
+        position: np.ndarray,
+        rgba: tuple[float, float, float, float],
+        half_size: tuple[float, float] = (0.012, 0.012),
+        yaw: float = 0.0,
+    ) -> int:
+        """Leave a flat mark centred at ``position``: a stamp's square print, or a marker's stroke (a
+        long thin box turned by ``yaw``). The oldest mark is reused once all are out. Returns its geom."""
+        geom = int(self._ink[self.ink_used % INK_MARKS])
+        self.model.geom_size[geom, :2] = half_size
+        self.model.geom_quat[geom] = (np.cos(yaw / 2), 0, 0, np.sin(yaw / 2))
+        self.show_decal(geom, position, rgba)
+        self.ink_used += 1
+        return geom
+
+    def hide_decal(self, geom: int | str) -> None:
+        """Take a decal off the table (wiped ink)."""
+        geom = self.model.geom(geom).id
+        self.model.geom_pos[geom] = self._decals_hidden[np.flatnonzero(self._decals == geom)[0]]
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def show_decal(self, geom: int | str, position: np.ndarray, rgba: tuple[float, float, float, float]) -> None:
+        """Put a visual-only flat geom of the scene (an ink mark, a shape printed on the whiteboard) at
+        ``position``; every reset takes them all off the table again."""
+        geom = self.model.geom(geom).id
+        self.model.geom_pos[geom] = position
+        self.model.geom_rgba[geom] = rgba
+        mujoco.mj_kinematics(self.model, self.data)
 
     def settle(self, substeps: int = MAX_SETTLE_SUBSTEPS) -> None:
         """Step the physics until nothing moves (or ``substeps`` have passed)."""

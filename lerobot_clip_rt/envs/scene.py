@@ -7,6 +7,8 @@ constants without loading the simulator.
 
 from __future__ import annotations
 
+import numpy as np
+
 STATE_DIM = 7
 """The env's ``agent_pos``: tool position (3), tool rotation from home as a rotation vector (3), gripper."""
 ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
@@ -29,6 +31,22 @@ BIN_HALF = (0.08, 0.08, 0.07)
 BIN_LID_HALF = (0.08, 0.08, 0.005)
 BIN_LID_PRESSED_RAD = -0.06
 """How far the lid of the press-to-open bin gives when pressed (its latch lets go past -0.03)."""
+STAMP_HALF = (0.02, 0.02, 0.012)
+"""The stamp's base; its bottom is the stamp's face, and a handle stands on it."""
+COVER_CUP_RADIUS, COVER_CUP_HALF_HEIGHT, COVER_CUP_WALL = 0.034, 0.04, 0.004
+"""A hollow cup (a base and a ring of walls) that can be put upside down over a toy."""
+BEAR_RADIUS = 0.016
+"""A toy bear: a ball of this radius with a smaller head on it."""
+MARKER_RADIUS, MARKER_HALF_LENGTH = 0.008, 0.05
+"""A board marker; held, its tip sticks out 7 cm below the tool centre point."""
+BOARD_HALF = (0.09, 0.12, 0.004)
+"""A whiteboard lying on the table."""
+ERASER_HALF = (0.035, 0.018, 0.012)
+"""A whiteboard eraser: long along x, so the fingers (opening along y at home) close across it."""
+SHAPE_HALF = 0.015
+"""The circle and the square printed on the whiteboard (a line is drawn from one to the other)."""
+INK_MARKS = 20
+"""Flat marks left on a surface (a stamp's prints, a marker's strokes): a pool of visual-only boxes."""
 LID_OPEN_RAD = 1.92
 """The lid's hinge limit: 110 degrees open, leaning back, so gravity holds it open until pushed past upright."""
 
@@ -58,12 +76,75 @@ def _object_bodies() -> str:
     bodies.append(_car())
     # the trashcan's latch and spring are set per episode (tasks.OpenTrashcanTask)
     bodies.append(_with_hinged_lid("trash_bin", 9, BIN_HALF, BIN_LID_HALF, (BIN_LID_PRESSED_RAD, 1.4), (3.0, 0.1)))
+    bodies.append(_stamp())
+    bodies.append(_cover_cup())
+    bodies.append(
+        f'<body name="bear" pos="5 6 -0.6"><freejoint/>'
+        f'<geom name="bear" type="sphere" size="{BEAR_RADIUS}" mass="0.02" friction="1.0 0.01 0.001"/>'
+        f'<geom type="sphere" size="{0.7 * BEAR_RADIUS}" pos="0 0 {1.6 * BEAR_RADIUS}" mass="0.01"/></body>'
+    )
+    bodies.append(
+        f'<body name="marker" pos="7 6 -0.6"><freejoint/>'
+        f'<geom name="marker" type="cylinder" size="{MARKER_RADIUS} {MARKER_HALF_LENGTH}" mass="0.02" '
+        f'rgba="0.1 0.1 0.1 1"/></body>'
+    )
+    board = " ".join(map(str, BOARD_HALF))
+    bodies.append(
+        f'<body name="whiteboard" pos="8 6 -0.6"><freejoint/>'
+        f'<geom name="whiteboard" type="box" size="{board}" mass="2.0" rgba="0.97 0.97 0.97 1"/></body>'
+    )
+    eraser = " ".join(map(str, ERASER_HALF))
+    bodies.append(
+        f'<body name="eraser" pos="9 6 -0.6"><freejoint/>'
+        f'<geom name="eraser" type="box" size="{eraser}" mass="0.05" friction="1.0 0.01 0.001"/></body>'
+    )
     tissue = " ".join(map(str, TISSUE_HALF))
     bodies.append(
         f'<body name="tissue" pos="4 6 -0.6"><freejoint/>'
         f'<geom name="tissue" type="box" size="{tissue}" mass="0.005" rgba="0.97 0.97 0.97 1"/></body>'
     )
     return "\n".join(bodies)
+
+
+def _stamp() -> str:
+    x, y, z = STAMP_HALF
+    return (
+        f'<body name="stamp" pos="6 6 -0.6"><freejoint/>'
+        f'<geom name="stamp" type="box" size="{x} {y} {z}" mass="0.04" friction="1.0 0.01 0.001"/>'
+        f'<geom type="cylinder" size="0.008 0.02" pos="0 0 {z + 0.02}" mass="0.01" rgba="0.35 0.2 0.1 1"/></body>'
+    )
+
+
+def _cover_cup(walls: int = 10) -> str:
+    """Upright, its base is at the bottom and its opening at the top; the base is the named geom."""
+    radius, half_height, wall = COVER_CUP_RADIUS, COVER_CUP_HALF_HEIGHT, COVER_CUP_WALL
+    half_width = radius * np.tan(np.pi / walls) + 0.001
+    ring = "".join(
+        f'<geom type="box" size="{wall / 2} {half_width:.4f} {half_height}" '
+        f'pos="{(radius - wall / 2) * np.cos(a):.4f} {(radius - wall / 2) * np.sin(a):.4f} 0" '
+        f'euler="0 0 {a:.4f}" mass="0.004"/>'
+        for a in np.arange(walls) * 2 * np.pi / walls
+    )
+    return (
+        f'<body name="cover_cup" pos="6 7 -0.6"><freejoint/>'
+        f'<geom name="cover_cup" type="cylinder" size="{radius} {wall / 2}" pos="0 0 {-half_height + wall / 2}" '
+        f'mass="0.02" friction="1.0 0.01 0.001"/>{ring}</body>'
+    )
+
+
+def _ink_marks() -> str:
+    """Visual-only flat boxes and the board's two shapes, kept under the table until a task puts them on it."""
+    marks = "".join(
+        f'<geom name="ink{i}" type="box" size="0.01 0.01 0.0005" pos="0 0 -0.5" contype="0" conaffinity="0" '
+        f'rgba="0 0 0 1"/>'
+        for i in range(INK_MARKS)
+    )
+    shapes = (
+        f'<geom name="circle" type="cylinder" size="{SHAPE_HALF} 0.0005" pos="0 0 -0.5" contype="0" conaffinity="0"/>'
+        f'<geom name="square" type="box" size="{SHAPE_HALF} {SHAPE_HALF} 0.0005" pos="0 0 -0.5" contype="0" '
+        f'conaffinity="0"/>'
+    )
+    return marks + shapes
 
 
 def _tissue_box() -> str:
@@ -193,6 +274,7 @@ def scene_xml(width: int, height: int) -> str:
       </body>
     </body>
     {_object_bodies()}
+    {_ink_marks()}
   </worldbody>
   <contact>
     <exclude body1="base" body2="shoulder"/>

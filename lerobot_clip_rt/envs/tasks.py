@@ -1,7 +1,8 @@
-"""The paper's Common tasks in the tabletop sim: scene sampling, instructions and success checks.
+"""The paper's Common and Novel tasks in the tabletop sim: scene sampling, instructions and success checks.
 
 Eight of the nine Common tasks (Appendix H): Point, Pick, Place, Push, Move, Knock Over, Slide
-and Pull. Each episode draws object kinds, colours and placements from the env's seed; the
+and Pull; five of the nine Novel tasks: Close the Laptop, Play with the Car, Open the Trashcan,
+Stamp and Hide. Each episode draws object kinds, colours and placements from the env's seed; the
 instruction is phrased like the paper's ("point at the yellow cup", "push the red dice to the
 blue dice", "pull out the tissue").
 """
@@ -14,18 +15,26 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lerobot_clip_rt.envs.scene import (
+    BEAR_RADIUS,
     BIN_HALF,
+    BOARD_HALF,
     CAR_HALF,
+    COVER_CUP_HALF_HEIGHT,
+    COVER_CUP_RADIUS,
+    COVER_CUP_WALL,
     CUP_HALF_HEIGHT,
     CUPS,
     DICE,
     DIE_HALF,
+    ERASER_HALF,
     FINGER_OPEN,
     LAPTOP_HALF,
     LID_OPEN_RAD,
+    MARKER_HALF_LENGTH,
     PLATE_HALF_HEIGHT,
     PLATE_RADIUS,
     PLATES,
+    STAMP_HALF,
     TISSUE_BOX_HALF,
     TISSUE_HALF,
     WALL,
@@ -45,10 +54,12 @@ COLORS = {
 KIND_OF = {**{f"cup{i}": "cup" for i in range(CUPS)}, **{f"dice{i}": "dice" for i in range(DICE)}}
 KIND_OF.update({f"plate{i}": "plate" for i in range(PLATES)})
 KIND_OF.update({"tissue_box": "tissue box", "tissue": "tissue", "laptop": "laptop", "car": "car"})
-KIND_OF["trash_bin"] = "trashcan"
+KIND_OF.update({"trash_bin": "trashcan", "stamp": "stamp", "cover_cup": "plastic cup", "bear": "toy bear"})
+KIND_OF.update({"marker": "marker", "whiteboard": "whiteboard", "eraser": "eraser"})
 REST_HEIGHT = {
     "cup": CUP_HALF_HEIGHT, "dice": DIE_HALF, "plate": PLATE_HALF_HEIGHT, "tissue box": TISSUE_BOX_HALF[2],
-    "car": CAR_HALF[2],
+    "car": CAR_HALF[2], "eraser": ERASER_HALF[2], "whiteboard": BOARD_HALF[2], "marker": MARKER_HALF_LENGTH,
+    "stamp": STAMP_HALF[2], "plastic cup": COVER_CUP_HALF_HEIGHT, "toy bear": BEAR_RADIUS,
 }  # fmt: skip
 PLACEMENT_LOW, PLACEMENT_HIGH = np.array([0.35, -0.22]), np.array([0.62, 0.22])
 MIN_SEPARATION = 0.11
@@ -95,12 +106,20 @@ class Task:
         colors = dict(zip(bodies, rng.choice(list(COLORS), size=len(bodies), replace=False), strict=True))
         for body, color in colors.items():
             robot.set_color(body, COLORS[color])
-        for body, xy in zip(bodies, _placements(rng, len(bodies)), strict=True):
+        placed = dict(zip(bodies, _placements(rng, len(bodies)), strict=True))
+        for body, xy in placed.items():
             robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
         episode = Episode(instruction="", target=bodies[0], reference=bodies[1] if len(bodies) > 1 else None)
         episode.colors = colors
+        self.prepare(robot, rng, episode, placed)
         episode.instruction = self.instruction(episode)
         return episode
+
+    def prepare(
+        self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
+    ) -> None:
+        """What a task draws or sets once the objects are placed (``placed``: body -> xy, in draw order)
+        and before it is phrased; most tasks: nothing."""
 
     def _draw_bodies(self, rng: np.random.Generator) -> list[str]:
         pools = _shuffled_pools(rng)
@@ -120,8 +139,9 @@ class Task:
 
 
 def _shuffled_pools(rng: np.random.Generator) -> dict[str, list[str]]:
-    """The pool's cups, dice and plates, each in a random order (and the one car)."""
-    pools = {kind: [b for b, k in KIND_OF.items() if k == kind] for kind in ("cup", "dice", "plate", "car")}
+    """The pool's cups, dice and plates, each in a random order (and the one car, stamp, plastic cup, toy bear)."""
+    kinds = ("cup", "dice", "plate", "car", "stamp", "plastic cup", "toy bear")
+    pools = {kind: [b for b, k in KIND_OF.items() if k == kind] for kind in kinds}
     for pool in pools.values():
         rng.shuffle(pool)
     return pools
@@ -148,11 +168,30 @@ def _fixtures_and_distractors(
     return extra, colors
 
 
-def _place_clear_of(robot: TabletopRobot, rng: np.random.Generator, bodies: list[str], centre: np.ndarray) -> None:
-    """Place ``bodies`` at random on the table, at least 20 cm from ``centre`` (a large object's)."""
+def _place_clear_of(
+    robot: TabletopRobot,
+    rng: np.random.Generator,
+    bodies: list[str],
+    centre: np.ndarray,
+    clearance: float | np.ndarray = 0.2,
+    taken: tuple[np.ndarray, ...] = (),
+) -> None:
+    """Place ``bodies`` at random on the table clear of a large object at ``centre``: at least
+    ``clearance`` from it, or, given half extents (x, y), 4 cm outside that rectangle (a board),
+    and ``MIN_SEPARATION`` from each other and from the ``taken`` spots."""
+    placed = list(taken)
     for body in bodies:
-        while np.linalg.norm((xy := rng.uniform(PLACEMENT_LOW, PLACEMENT_HIGH)) - centre) < 0.2:
-            pass
+        for _ in range(10_000):
+            xy = rng.uniform(PLACEMENT_LOW, PLACEMENT_HIGH)
+            if np.ndim(clearance):
+                clear = bool(np.any(np.abs(xy - centre) > np.asarray(clearance) + 0.04))
+            else:
+                clear = bool(np.linalg.norm(xy - centre) >= clearance)
+            if clear and all(np.linalg.norm(xy - p) >= MIN_SEPARATION for p in placed):
+                break
+        else:
+            raise RuntimeError(f"no room on the table for {body} next to the object at {centre}")
+        placed.append(xy)
         robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
 
 
@@ -212,10 +251,7 @@ class PlaceTask(Task):
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
         episode = super().setup(robot, rng, distractors)
-        position, rotation = robot.tcp_pose()
-        robot.set_body_pose(episode.target, position + rotation @ np.array([0, 0, -0.02]))
-        robot.data.qpos[robot.finger_qpos] = FINGER_OPEN / 2
-        robot.set_gripper(False, [episode.target])
+        _hold(robot, episode.target, -0.02)
         return episode
 
     def instruction(self, episode: Episode) -> str:
@@ -423,19 +459,306 @@ class OpenTrashcanTask(Task):
         return robot.joint_position("trash_bin_lid") > self.OPENED_RAD
 
 
+class StampTask(Task):
+    """Novel: grasp the stamp and press it at the asked place: next to an object, on a plate, or
+    between two objects (Appendix H).
+
+    The ink is a rule: a press (the held stamp's face coming down onto the surface under it) leaves
+    a square print there, and the task judges the prints.
+    """
+
+    name, max_steps = "stamp", 40
+    needed = 3
+    NEXT_TO_M = (0.045, 0.1)
+    """A print "next to" an object has its centre this far from the object's (m)."""
+    WITHIN_M = 0.03
+    """A print "on" a plate or "between" two objects is this close to the plate's or the midpoint."""
+    PRESSED_M, RAISED_M = 0.004, 0.01
+    """The face within this of the surface is a press; it has to come this far off again for the next."""
+
+    def _kinds(self, rng: np.random.Generator) -> tuple[str, ...]:
+        return ("stamp", str(rng.choice(["cup", "dice", "plate"])), "dice", "cup")
+
+    def prepare(
+        self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
+    ) -> None:
+        mode = str(rng.choice(["on" if KIND_OF[episode.reference] == "plate" else "next to", "between"]))
+        # The stamp stands on the table: it prints only once it has been lifted off it.
+        episode.progress.update(mode=mode, other=list(placed)[2], prints=[], pressing=True)
+
+    def instruction(self, episode: Episode) -> str:
+        mode, reference = episode.progress["mode"], episode.describe(episode.reference)
+        if mode == "between":
+            return f"stamp between the {reference} and the {episode.describe(episode.progress['other'])}"
+        return f"stamp {mode} the {reference}"
+
+    def surface_height(self, robot: TabletopRobot, episode: Episode, xy: np.ndarray) -> float:
+        """The top of what lies under ``xy``: a plate of the scene, or the table."""
+        for body in episode.colors:
+            if KIND_OF[body] == "plate" and np.linalg.norm(robot.body_pose(body)[0][:2] - xy) < PLATE_RADIUS:
+                return float(robot.body_pose(body)[0][2] + PLATE_HALF_HEIGHT)
+        return 0.0
+
+    def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
+        if robot.attached != "stamp":
+            return
+        centre = robot.body_pose("stamp")[0]
+        surface = self.surface_height(robot, episode, centre[:2])
+        face = centre[2] - STAMP_HALF[2]
+        progress = episode.progress
+        if face < surface + self.PRESSED_M and not progress["pressing"]:
+            progress["pressing"] = True
+            progress["prints"].append(centre[:2].copy())
+            robot.add_ink(np.array([*centre[:2], surface + 0.0006]), COLORS[episode.colors["stamp"]])
+        elif face > surface + self.RAISED_M:
+            progress["pressing"] = False
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        mode, reference = episode.progress["mode"], robot.body_pose(episode.reference)[0][:2]
+        for spot in episode.progress["prints"]:
+            if mode == "next to" and self.NEXT_TO_M[0] < np.linalg.norm(spot - reference) < self.NEXT_TO_M[1]:
+                return True
+            if mode == "on" and np.linalg.norm(spot - reference) < self.WITHIN_M:
+                return True
+            if mode == "between":
+                midpoint = (reference + robot.body_pose(episode.progress["other"])[0][:2]) / 2
+                if np.linalg.norm(spot - midpoint) < self.WITHIN_M:
+                    return True
+        return False
+
+
+def _hold(robot: TabletopRobot, body: str, below_tcp: float) -> None:
+    """Start the episode with ``body`` in the closed gripper, its centre ``below_tcp`` along the tool axis."""
+    position, rotation = robot.tcp_pose()
+    robot.set_body_pose(body, position + rotation @ np.array([0, 0, below_tcp]))
+    robot.data.qpos[robot.finger_qpos] = FINGER_OPEN / 2
+    robot.set_gripper(False, [body])
+
+
+class DrawLineTask(Task):
+    """Novel: start holding a board marker and draw a line on the whiteboard: vertically (away from
+    the robot), horizontally, or from one printed shape to the other (Appendix H).
+
+    The ink is a rule: while the marker's tip is within 5 mm of the board's height, each step's
+    motion leaves a straight stroke on the part of it over the board, and strokes that follow each
+    other make one line; running off the board's edge ends the line there.
+    """
+
+    name, max_steps = "draw_line", 30
+    objects = ()
+    TIP_BELOW_TCP = 0.02 + MARKER_HALF_LENGTH
+    CONTACT_M = 0.005
+    MIN_LENGTH_M, MAX_ANGLE_DEG, ENDPOINT_M = 0.08, 15.0, 0.03
+
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
+        extra, colors = _fixtures_and_distractors(robot, rng, ("whiteboard", "marker"), (), distractors)
+        board = np.array([rng.uniform(0.47, 0.53), rng.uniform(-0.06, 0.06)])
+        robot.set_body_pose("whiteboard", np.array([*board, BOARD_HALF[2] + 0.001]))
+        _hold(robot, "marker", 0.02)
+        _place_clear_of(robot, rng, extra, board, clearance=np.array(BOARD_HALF[:2]))
+        mode = str(rng.choice(["vertically", "horizontally", "from", "between"]))
+        shapes = {}
+        if mode in ("from", "between"):
+            names = list(rng.permutation(["circle", "square"]))
+            inner = np.array(BOARD_HALF[:2]) - 0.04
+            while (
+                np.linalg.norm((a := board + rng.uniform(-inner, inner)) - (b := board + rng.uniform(-inner, inner)))
+                < 0.1
+            ):
+                pass
+            shape_colors = rng.choice(list(COLORS), size=2, replace=False)
+            for name, xy, color in zip(names, (a, b), shape_colors, strict=True):
+                robot.show_decal(name, np.array([*xy, 2 * BOARD_HALF[2] + 0.0006]), COLORS[color])
+                shapes[name] = (xy, str(color))
+        episode = Episode(instruction="", target="marker", reference="whiteboard")
+        episode.colors = {**colors, "whiteboard": "white", "marker": "black"}
+        episode.progress.update(mode=mode, shapes=shapes, lines=[], drawing=False, previous=None)
+        episode.instruction = self.instruction(episode)
+        return episode
+
+    def instruction(self, episode: Episode) -> str:
+        mode, shapes = episode.progress["mode"], episode.progress["shapes"]
+        if mode in ("vertically", "horizontally"):
+            return f"draw a line {mode} on the whiteboard"
+        (first, (_, first_color)), (second, (_, second_color)) = shapes.items()
+        start, end = f"the {first_color} {first}", f"the {second_color} {second}"
+        return f"draw a line from {start} to {end}" if mode == "from" else f"draw a line between {start} and {end}"
+
+    def tip(self, robot: TabletopRobot) -> np.ndarray:
+        position, rotation = robot.tcp_pose()
+        return position + rotation @ np.array([0, 0, self.TIP_BELOW_TCP])
+
+    def board_top(self, robot: TabletopRobot) -> float:
+        return float(robot.body_pose("whiteboard")[0][2] + BOARD_HALF[2])
+
+    def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
+        progress, tip = episode.progress, self.tip(robot)[:2]
+        low = robot.attached == "marker" and self.tip(robot)[2] < self.board_top(robot) + self.CONTACT_M
+        previous, progress["previous"] = progress["previous"], (tip.copy() if low else None)
+        board = robot.body_pose("whiteboard")[0][:2]
+        if low and previous is None:  # touched down
+            progress["drawing"] = bool(np.all(np.abs(tip - board) < BOARD_HALF[:2]))
+            if progress["drawing"]:
+                progress["lines"].append([tip.copy()])
+            return
+        clipped = _clip_to_rectangle(previous, tip, board, np.array(BOARD_HALF[:2])) if low else None
+        if clipped is None:
+            progress["drawing"] = False
+            return
+        start, end = clipped
+        if not (progress["drawing"] and np.allclose(start, previous)):  # came onto the board from its edge
+            progress["lines"].append([start])
+        stroke = end - start
+        if np.linalg.norm(stroke) > 0.002:
+            progress["lines"][-1].append(end)
+            middle = np.array([*(start + end) / 2, self.board_top(robot) + 0.0006])
+            half = (np.linalg.norm(stroke) / 2 + 0.002, 0.002)
+            robot.add_ink(middle, (0.05, 0.05, 0.05, 1), half, float(np.arctan2(stroke[1], stroke[0])))
+        progress["drawing"] = bool(np.allclose(end, tip))  # a stroke that ran off the board ends there
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        mode, lines = episode.progress["mode"], episode.progress["lines"]
+        if not lines:
+            return False
+        if mode in ("vertically", "horizontally"):
+            axis = 0 if mode == "vertically" else 1
+            for line in lines:
+                chord = line[-1] - line[0]
+                length = np.linalg.norm(chord)
+                if length >= self.MIN_LENGTH_M and abs(chord[axis]) >= np.cos(np.radians(self.MAX_ANGLE_DEG)) * length:
+                    return True
+            return False
+        # The drawing (one line, or several when the marker left the board) starts at one shape and ends at the other.
+        (a, _), (b, _) = episode.progress["shapes"].values()
+        ends = (lines[0][0], lines[-1][-1])
+        return _close_to(ends, (a, b), self.ENDPOINT_M) or (
+            mode == "between" and _close_to(ends, (b, a), self.ENDPOINT_M)
+        )
+
+
+def _clip_to_rectangle(
+    start: np.ndarray, end: np.ndarray, centre: np.ndarray, half: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The part of the segment ``start``-``end`` inside the axis-aligned rectangle (None: no part)."""
+    low, high, path = 0.0, 1.0, end - start
+    for axis in range(2):
+        for bound, sign in ((centre[axis] - half[axis], -1), (centre[axis] + half[axis], 1)):
+            if abs(path[axis]) < 1e-12:
+                if sign * (start[axis] - bound) > 0:
+                    return None
+                continue
+            t = (bound - start[axis]) / path[axis]
+            if sign * path[axis] > 0:
+                high = min(high, t)
+            else:
+                low = max(low, t)
+    return (start + low * path, start + high * path) if low <= high else None
+
+
+class EraseWhiteboardTask(Task):
+    """Novel: find the doodle on the whiteboard, grasp the eraser and wipe the doodle off (Appendix H).
+
+    The doodle is a winding line of ink dots; the erasing is a rule: a dot disappears when the held
+    eraser's face passes over it within 5 mm of the board.
+    """
+
+    name, max_steps = "erase_whiteboard", 50
+    objects = ()
+    DOTS, CONTACT_M = 10, 0.005
+
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
+        extra, colors = _fixtures_and_distractors(robot, rng, ("whiteboard", "eraser"), ("eraser",), distractors)
+        board = np.array([rng.uniform(0.5, 0.55), rng.uniform(-0.06, 0.06)])
+        robot.set_body_pose("whiteboard", np.array([*board, BOARD_HALF[2] + 0.001]))
+        side = float(rng.choice([-1.0, 1.0]))  # the eraser lies left or right of the board
+        eraser = np.array([rng.uniform(0.4, 0.5), board[1] + side * (BOARD_HALF[1] + 0.045)])
+        robot.set_body_pose("eraser", np.array([*eraser, ERASER_HALF[2] + 0.001]))
+        _place_clear_of(robot, rng, extra, board, clearance=np.array(BOARD_HALF[:2]), taken=(eraser,))
+        # A spring-like doodle: a sine along y with a random amplitude, phase and place on the board.
+        centre = board + rng.uniform([-0.04, -0.05], [0.04, 0.05])
+        along = np.linspace(-0.05, 0.05, self.DOTS)
+        wiggle = rng.uniform(0.01, 0.025) * np.sin(along / 0.05 * np.pi * rng.uniform(1, 2) + rng.uniform(0, np.pi))
+        dots = centre + np.stack([wiggle, along], axis=1)
+        color = COLORS[str(rng.choice(["red", "blue", "green"]))]
+        ink = [robot.add_ink(np.array([*dot, 2 * BOARD_HALF[2] + 0.0006]), color, (0.005, 0.005)) for dot in dots]
+        episode = Episode(instruction=self.instruction(None), target="eraser", reference="whiteboard")
+        episode.colors = {**colors, "whiteboard": "white"}
+        episode.progress.update(dots=dots, ink=ink, erased=np.zeros(self.DOTS, dtype=bool), last=None)
+        return episode
+
+    def instruction(self, episode: Episode | None) -> str:
+        return "erase the whiteboard"
+
+    def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
+        progress = episode.progress
+        centre = robot.body_pose("eraser")[0]
+        top = robot.body_pose("whiteboard")[0][2] + BOARD_HALF[2]
+        wiping = robot.attached == "eraser" and centre[2] - ERASER_HALF[2] < top + self.CONTACT_M
+        if wiping:
+            start = centre[:2] if progress["last"] is None else progress["last"]
+            for i in np.flatnonzero(~progress["erased"]):
+                if _under_wipe(progress["dots"][i], start, centre[:2], robot.body_pose("eraser")[1]):
+                    progress["erased"][i] = True
+                    robot.hide_decal(progress["ink"][i])
+        progress["last"] = centre[:2].copy() if wiping else None
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        return bool(episode.progress["erased"].all())
+
+
+def _under_wipe(dot: np.ndarray, start: np.ndarray, end: np.ndarray, rotation: np.ndarray) -> bool:
+    """Whether the eraser's footprint, moved in a straight line from ``start`` to ``end``, covered ``dot``."""
+    path = end - start
+    t = 0.0 if not path.any() else float(np.clip((dot - start) @ path / (path @ path), 0, 1))
+    local = rotation[:2, :2].T @ (dot - (start + t * path))  # the nearest footprint centre, in eraser axes
+    return bool(np.all(np.abs(local) < np.array(ERASER_HALF[:2]) + 0.003))
+
+
+def _close_to(points: tuple[np.ndarray, ...], targets: tuple[np.ndarray, ...], within: float) -> bool:
+    return all(np.linalg.norm(p - t) < within for p, t in zip(points, targets, strict=True))
+
+
+class HideTask(Task):
+    """Novel: put the plastic cup upside down over the toy so that it is hidden (Appendix H).
+
+    The cup starts upside down here: turning an upright cup over takes a regrasp with this arm's
+    parallel gripper, which its scripted operator does not plan yet.
+    """
+
+    name, max_steps, objects = "hide", 40, ("plastic cup", "toy bear", "dice", "cup")
+    needed = 2
+
+    def prepare(
+        self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
+    ) -> None:
+        position = np.array([*placed[episode.target], COVER_CUP_HALF_HEIGHT + 0.001])
+        robot.set_body_pose(episode.target, position, np.array([0.0, 1.0, 0.0, 0.0]))  # opening down
+
+    def instruction(self, episode: Episode) -> str:
+        return f"hide the {episode.describe(episode.reference)} with the {episode.describe(episode.target)}"
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        cup, toy = robot.body_pose(episode.target), robot.body_pose(episode.reference)[0]
+        upside_down = cup[1][2, 2] < -0.9
+        on_table = cup[0][2] < COVER_CUP_HALF_HEIGHT + 0.01 and robot.attached != episode.target
+        around = np.linalg.norm(cup[0][:2] - toy[:2]) < COVER_CUP_RADIUS - COVER_CUP_WALL
+        return bool(upside_down and on_table and around)
+
+
 TASKS: dict[str, Task] = {
     task.name: task
     for task in (
         PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask(), SlideTask(), PullTask(),
-        CloseLaptopTask(), PlayCarTask(), OpenTrashcanTask(),
+        CloseLaptopTask(), PlayCarTask(), OpenTrashcanTask(), StampTask(), HideTask(), DrawLineTask(),
+        EraseWhiteboardTask(),
     )
 }  # fmt: skip
 """Task name (``--env.task``) -> task."""
 TASK_SETS: dict[str, tuple[str, ...]] = {
     "common": ("point", "pick", "place", "push", "move", "knock_over", "slide", "pull"),
-    "novel": ("close_laptop", "play_car", "open_trashcan"),
+    "novel": ("draw_line", "play_car", "close_laptop", "erase_whiteboard", "open_trashcan", "stamp", "hide"),
 }
-"""The paper's task sets by name (Fig. 4), as far as the sim has them."""
+"""The paper's task sets by name (Fig. 4, in Appendix H's order), as far as the sim has them."""
 
 
 def expand_task_sets(names: list[str]) -> list[str]:
