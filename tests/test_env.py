@@ -12,7 +12,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from scipy.spatial.transform import Rotation
 
-from lerobot_clip_rt.data.operator import ScriptedOperator
+from lerobot_clip_rt.data.operator import ScriptedOperator, plan
 from lerobot_clip_rt.data.teleop import TeleopConfig
 from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.demo import DemoConfig
@@ -263,7 +263,7 @@ def test_task_sets_name_the_papers_sets():
     common = ["point", "pick", "place", "push", "move", "knock_over", "slide", "pull"]
     assert TeleopConfig(tasks=["common"]).tasks == common
     assert TeleopConfig(tasks=["point", "common"]).tasks == common
-    novel = ["draw_line", "play_car", "close_laptop", "erase_whiteboard", "open_trashcan", "stamp", "hide"]
+    novel = ["draw_line", "pour", "play_car", "close_laptop", "erase_whiteboard", "open_trashcan", "stamp", "hide"]
     assert DemoConfig(tasks=["common", "novel"]).tasks == [*common, *novel]
     assert sorted(TASK_SETS["common"] + TASK_SETS["novel"]) == sorted(TASKS)
     with pytest.raises(ConfigError, match="or a set"):
@@ -431,4 +431,25 @@ def test_the_eraser_wipes_off_only_the_dots_it_passes_over_on_the_board():
     half_way = wipe(3, low - 0.02, (low + high) / 2)
     assert 0 < half_way.sum() < len(dots) and not env.task.success(env.robot, env.episode)
     assert not wipe(3, low - 0.02, high + 0.02, above_board=0.02).any(), "held 2 cm above the board"
+    env.close()
+
+
+def test_the_scoop_pours_only_once_tilted_past_60_degrees_and_the_food_must_land_in_the_bowl():
+    env = TabletopEnv("pour", observation_width=32, observation_height=32, distractors=0)
+    tilt_down_45 = _primitive("tilt arm down 45 degrees")
+
+    def pour_at(offset: np.ndarray, tilts: int) -> bool:
+        env.reset(seed=5)
+        over_the_bowl = next(plan(env)).target()  # the scripted operator's first sub-goal
+        _go(env, over_the_bowl + np.array([*offset, 0]))
+        for _ in range(tilts):
+            env.step(tilt_down_45)
+        return env.task.success(env.robot, env.episode)
+
+    env.reset(seed=5)
+    assert env.robot.attached == "scoop"
+    assert env.task_description == "pour the dog food into the bowl"
+    assert not pour_at(np.zeros(2), tilts=1) and not env.episode.progress["poured"], "45 degrees keeps it in"
+    assert pour_at(np.zeros(2), tilts=2), "90 degrees over the bowl"
+    assert not pour_at(np.array([0.0, 0.15]), tilts=2) and env.episode.progress["poured"], "poured beside it"
     env.close()

@@ -14,11 +14,20 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from lerobot_clip_rt.data.episodes import DONE
 from lerobot_clip_rt.data.session import run_episode
 from lerobot_clip_rt.data.translate import OfflineTranslator
-from lerobot_clip_rt.envs.scene import BIN_LID_HALF, DIE_HALF, LID_HALF, STAMP_HALF, TISSUE_HALF
+from lerobot_clip_rt.envs.scene import (
+    BIN_LID_HALF,
+    DIE_HALF,
+    LID_HALF,
+    SCOOP_TRAY_CENTRE,
+    SCOOP_TRAY_HALF,
+    STAMP_HALF,
+    TISSUE_HALF,
+)
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import KIND_OF, REST_HEIGHT
 from lerobot_clip_rt.vocabulary import (
@@ -51,9 +60,11 @@ class Gripper:
 
 @dataclass
 class Turn:
-    """Rotate the gripper about its axis by ``remaining()`` radians (measured afresh each step)."""
+    """Rotate by ``remaining()`` radians (measured afresh each step): the gripper about its axis, or
+    ``dim`` 3-5 for the arm's roll, pitch or yaw."""
 
     remaining: Callable[[], float]
+    dim: int = GRIPPER_ROTATION_DIM
 
 
 def _position(env: TabletopEnv, body: str) -> np.ndarray:
@@ -218,6 +229,29 @@ def _stamp(env: TabletopEnv) -> Iterator[Reach | Gripper]:
     yield _lift(env)
 
 
+PITCH_DIM = 4
+"""Index of the arm's pitch in the 8D action; positive tilts the tool down (forward goes down)."""
+
+
+def _pour(env: TabletopEnv) -> Iterator[Reach | Turn]:
+    """Bring the held scoop where tilting it down 90 degrees puts its open end 6 cm over the bowl, tilt."""
+    tilt = Rotation.from_euler("y", 90, degrees=True)
+
+    def before_tilting() -> np.ndarray:
+        position, rotation = env.robot.body_pose("scoop")
+        lip = position + rotation @ (np.array(SCOOP_TRAY_CENTRE) + np.array([SCOOP_TRAY_HALF[0], 0, 0.0]))
+        after = tilt.apply(lip - env.robot.tcp_pose()[0])
+        rim = _top(env, "bowl")
+        return np.array([*(_position(env, "bowl")[:2] - after[:2]), rim + 0.06 - after[2]])
+
+    def pitch_left() -> float:
+        approach = env.robot.tcp_pose()[1][:, 2]  # (0, 0, -1) at home; tilting down by t: (-sin t, 0, -cos t)
+        return np.pi / 2 - float(np.arctan2(-approach[0], -approach[2]))
+
+    yield Reach(before_tilting)
+    yield Turn(pitch_left, dim=PITCH_DIM)
+
+
 def _draw_line(env: TabletopEnv) -> Iterator[Reach | Gripper]:
     """Bring the held marker over the line's start, put its tip on the board, move to the end, lift."""
     progress, board = env.episode.progress, _position(env, "whiteboard")[:2]
@@ -286,6 +320,8 @@ def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
         yield from _pull_back_and_let_go(env, target)
     elif task == "open_trashcan":
         yield from _press_to_open(env, "trash_bin_lid")
+    elif task == "pour":
+        yield from _pour(env)
     elif task == "draw_line":
         yield from _draw_line(env)
     elif task == "erase_whiteboard":
@@ -335,19 +371,19 @@ class ScriptedOperator:
                 if abs(remaining) < TURN_TOLERANCE_RAD:
                     self._goal = None
                     continue
-                return self._say_turn(remaining)
+                return self._say_turn(remaining, self._goal.dim)
             error = self._target - env.robot.tcp_pose()[0]
             if np.abs(error).max() < TOLERANCE_M:
                 self._goal = None
                 continue
             return self._say_move(error)
 
-    def _say_turn(self, remaining: float) -> str:
-        """The largest gripper rotation of the table that does not overshoot by more than 2.5 degrees."""
+    def _say_turn(self, remaining: float, dim: int) -> str:
+        """The largest rotation of the table about ``dim`` that does not overshoot by more than 2.5 degrees."""
         degrees = np.degrees(abs(remaining))
         granularity = max([i for i, step in enumerate(ROTATION_STEPS_DEG) if step <= degrees + 2.5] or [0])
         offset = 4 + granularity if remaining > 0 else 3 - granularity
-        return sample_paraphrase(GRIPPER_ROTATION_DIM * 8 + offset, self.rng)
+        return sample_paraphrase(dim * 8 + offset, self.rng)
 
     def _say_move(self, error: np.ndarray) -> str:
         axis = int(np.argmax(np.abs(error)))

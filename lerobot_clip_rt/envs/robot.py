@@ -145,6 +145,11 @@ class TabletopRobot:
         self.ink_used += 1
         return geom
 
+    def set_food_visible(self, visible: bool) -> None:
+        """Show or hide the food drawn in the scoop's tray (the pellets it pours are bodies of their own)."""
+        for i in range(3):
+            self.model.geom_rgba[self.model.geom(f"scoop_food{i}").id, 3] = float(visible)
+
     def hide_decal(self, geom: int | str) -> None:
         """Take a decal off the table (wiped ink)."""
         geom = self.model.geom(geom).id

@@ -43,6 +43,13 @@ BOARD_HALF = (0.09, 0.12, 0.004)
 """A whiteboard lying on the table."""
 ERASER_HALF = (0.035, 0.018, 0.012)
 """A whiteboard eraser: long along x, so the fingers (opening along y at home) close across it."""
+SCOOP_TRAY_HALF = (0.035, 0.03, 0.002)
+"""The scoop's tray (open at its far end); the scoop's origin is at the middle of its upright handle."""
+SCOOP_TRAY_CENTRE = (0.035, 0.0, -0.05)
+"""Where the tray's floor lies in the scoop's frame: in front of and below the handle."""
+FOOD, FOOD_RADIUS = 6, 0.007
+"""Dog food: pellets the scoop pours (free balls, in the scene only once poured)."""
+BOWL_RADIUS, BOWL_HALF_HEIGHT = 0.065, 0.02
 SHAPE_HALF = 0.015
 """The circle and the square printed on the whiteboard (a line is drawn from one to the other)."""
 INK_MARKS = 20
@@ -77,7 +84,7 @@ def _object_bodies() -> str:
     # the trashcan's latch and spring are set per episode (tasks.OpenTrashcanTask)
     bodies.append(_with_hinged_lid("trash_bin", 9, BIN_HALF, BIN_LID_HALF, (BIN_LID_PRESSED_RAD, 1.4), (3.0, 0.1)))
     bodies.append(_stamp())
-    bodies.append(_cover_cup())
+    bodies.append(_hollow_cylinder("cover_cup", (6, 7), COVER_CUP_RADIUS, COVER_CUP_HALF_HEIGHT, walls=10))
     bodies.append(
         f'<body name="bear" pos="5 6 -0.6"><freejoint/>'
         f'<geom name="bear" type="sphere" size="{BEAR_RADIUS}" mass="0.02" friction="1.0 0.01 0.001"/>'
@@ -98,6 +105,14 @@ def _object_bodies() -> str:
         f'<body name="eraser" pos="9 6 -0.6"><freejoint/>'
         f'<geom name="eraser" type="box" size="{eraser}" mass="0.05" friction="1.0 0.01 0.001"/></body>'
     )
+    bodies.append(_scoop())
+    bodies.append(_hollow_cylinder("bowl", (7, 7), BOWL_RADIUS, BOWL_HALF_HEIGHT, walls=14))
+    bodies.extend(
+        f'<body name="food{i}" pos="{4 + 0.05 * i} 9 -0.6"><freejoint/>'
+        f'<geom name="food{i}" type="sphere" size="{FOOD_RADIUS}" mass="0.002" condim="6" '
+        f'friction="1.0 0.02 0.02" rgba="0.45 0.28 0.12 1"/></body>'
+        for i in range(FOOD)
+    )
     tissue = " ".join(map(str, TISSUE_HALF))
     bodies.append(
         f'<body name="tissue" pos="4 6 -0.6"><freejoint/>'
@@ -115,9 +130,10 @@ def _stamp() -> str:
     )
 
 
-def _cover_cup(walls: int = 10) -> str:
-    """Upright, its base is at the bottom and its opening at the top; the base is the named geom."""
-    radius, half_height, wall = COVER_CUP_RADIUS, COVER_CUP_HALF_HEIGHT, COVER_CUP_WALL
+def _hollow_cylinder(name: str, pool_xy: tuple, radius: float, half_height: float, walls: int) -> str:
+    """A cup or a bowl: a base and a ring of walls. Upright, its opening is at the top; the base is
+    the named geom."""
+    wall = COVER_CUP_WALL
     half_width = radius * np.tan(np.pi / walls) + 0.001
     ring = "".join(
         f'<geom type="box" size="{wall / 2} {half_width:.4f} {half_height}" '
@@ -126,9 +142,32 @@ def _cover_cup(walls: int = 10) -> str:
         for a in np.arange(walls) * 2 * np.pi / walls
     )
     return (
-        f'<body name="cover_cup" pos="6 7 -0.6"><freejoint/>'
-        f'<geom name="cover_cup" type="cylinder" size="{radius} {wall / 2}" pos="0 0 {-half_height + wall / 2}" '
+        f'<body name="{name}" pos="{pool_xy[0]} {pool_xy[1]} -0.6"><freejoint/>'
+        f'<geom name="{name}" type="cylinder" size="{radius} {wall / 2}" pos="0 0 {-half_height + wall / 2}" '
         f'mass="0.02" friction="1.0 0.01 0.001"/>{ring}</body>'
+    )
+
+
+def _scoop() -> str:
+    """A scoop held by an upright handle (the named geom), with a tray in front of its foot whose far
+    end is open, and three pellets of food in it that are only seen (the task pours real ones)."""
+    x, y, z = SCOOP_TRAY_HALF
+    cx, _, cz = SCOOP_TRAY_CENTRE
+    walls = [((0.002, y, 0.012), (cx - x, 0, cz + 0.012)), ((x, 0.002, 0.012), (cx, y, cz + 0.012)),
+             ((x, 0.002, 0.012), (cx, -y, cz + 0.012))]  # fmt: skip
+    parts = "".join(
+        f'<geom type="box" size="{" ".join(map(str, half))}" pos="{" ".join(map(str, at))}" mass="0.005"/>'
+        for half, at in [((x, y, z), (cx, 0, cz)), *walls]
+    )
+    food = "".join(
+        f'<geom name="scoop_food{i}" type="sphere" size="{FOOD_RADIUS}" pos="{cx + dx} {dy} {cz + 0.009}" '
+        f'contype="0" conaffinity="0" mass="0.0001" rgba="0.45 0.28 0.12 1"/>'
+        for i, (dx, dy) in enumerate([(0.0, -0.012), (0.01, 0.01), (-0.012, 0.0)])
+    )
+    return (
+        f'<body name="scoop" pos="7 8 -0.6"><freejoint/>'
+        f'<geom name="scoop" type="box" size="0.008 0.008 0.04" mass="0.02" rgba="0.15 0.3 0.8 1"/>'
+        f"{parts}{food}</body>"
     )
 
 

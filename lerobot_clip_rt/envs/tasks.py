@@ -1,10 +1,10 @@
 """The paper's Common and Novel tasks in the tabletop sim: scene sampling, instructions and success checks.
 
 Eight of the nine Common tasks (Appendix H): Point, Pick, Place, Push, Move, Knock Over, Slide
-and Pull; five of the nine Novel tasks: Close the Laptop, Play with the Car, Open the Trashcan,
-Stamp and Hide. Each episode draws object kinds, colours and placements from the env's seed; the
-instruction is phrased like the paper's ("point at the yellow cup", "push the red dice to the
-blue dice", "pull out the tissue").
+and Pull; eight of the nine Novel tasks: Draw a Line, Pour, Play with the Car, Close the Laptop,
+Erase the Whiteboard, Open the Trashcan, Stamp and Hide. Each episode draws object kinds,
+colours and placements from the env's seed; the instruction is phrased like the paper's ("point
+at the yellow cup", "push the red dice to the blue dice", "pull out the tissue").
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from lerobot_clip_rt.envs.scene import (
     BEAR_RADIUS,
     BIN_HALF,
     BOARD_HALF,
+    BOWL_HALF_HEIGHT,
+    BOWL_RADIUS,
     CAR_HALF,
     COVER_CUP_HALF_HEIGHT,
     COVER_CUP_RADIUS,
@@ -28,12 +30,16 @@ from lerobot_clip_rt.envs.scene import (
     DIE_HALF,
     ERASER_HALF,
     FINGER_OPEN,
+    FOOD,
+    FOOD_RADIUS,
     LAPTOP_HALF,
     LID_OPEN_RAD,
     MARKER_HALF_LENGTH,
     PLATE_HALF_HEIGHT,
     PLATE_RADIUS,
     PLATES,
+    SCOOP_TRAY_CENTRE,
+    SCOOP_TRAY_HALF,
     STAMP_HALF,
     TISSUE_BOX_HALF,
     TISSUE_HALF,
@@ -55,11 +61,13 @@ KIND_OF = {**{f"cup{i}": "cup" for i in range(CUPS)}, **{f"dice{i}": "dice" for 
 KIND_OF.update({f"plate{i}": "plate" for i in range(PLATES)})
 KIND_OF.update({"tissue_box": "tissue box", "tissue": "tissue", "laptop": "laptop", "car": "car"})
 KIND_OF.update({"trash_bin": "trashcan", "stamp": "stamp", "cover_cup": "plastic cup", "bear": "toy bear"})
-KIND_OF.update({"marker": "marker", "whiteboard": "whiteboard", "eraser": "eraser"})
+KIND_OF.update({"marker": "marker", "whiteboard": "whiteboard", "eraser": "eraser", "scoop": "scoop", "bowl": "bowl"})
+KIND_OF.update({f"food{i}": "dog food" for i in range(FOOD)})
 REST_HEIGHT = {
     "cup": CUP_HALF_HEIGHT, "dice": DIE_HALF, "plate": PLATE_HALF_HEIGHT, "tissue box": TISSUE_BOX_HALF[2],
     "car": CAR_HALF[2], "eraser": ERASER_HALF[2], "whiteboard": BOARD_HALF[2], "marker": MARKER_HALF_LENGTH,
-    "stamp": STAMP_HALF[2], "plastic cup": COVER_CUP_HALF_HEIGHT, "toy bear": BEAR_RADIUS,
+    "stamp": STAMP_HALF[2], "bowl": BOWL_HALF_HEIGHT, "dog food": FOOD_RADIUS,
+    "plastic cup": COVER_CUP_HALF_HEIGHT, "toy bear": BEAR_RADIUS,
 }  # fmt: skip
 PLACEMENT_LOW, PLACEMENT_HIGH = np.array([0.35, -0.22]), np.array([0.62, 0.22])
 MIN_SEPARATION = 0.11
@@ -714,6 +722,59 @@ def _under_wipe(dot: np.ndarray, start: np.ndarray, end: np.ndarray, rotation: n
     return bool(np.all(np.abs(local) < np.array(ERASER_HALF[:2]) + 0.003))
 
 
+class PourTask(Task):
+    """Novel: start holding a scoop of dog food; find the bowl and tilt the arm to pour the food in
+    (Appendix H).
+
+    The food in the scoop is a rule: it stays in the tray until the tray is tilted more than 60
+    degrees, and then it slides out as pellets that fall and roll under physics from the tray's
+    open end. Four of the six pellets must come to rest in the bowl.
+    """
+
+    name, max_steps = "pour", 30
+    objects = ()
+    POUR_TILT_DEG, IN_BOWL = 60.0, 4
+
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
+        extra, colors = _fixtures_and_distractors(robot, rng, ("scoop", "bowl"), ("bowl",), distractors)
+        robot.set_color("bowl", (0.75, 0.75, 0.78, 1))
+        bowl = np.array([rng.uniform(0.4, 0.52), rng.uniform(-0.18, 0.18)])  # tilted 90 degrees, the arm reaches 60 cm
+        robot.set_body_pose("bowl", np.array([*bowl, BOWL_HALF_HEIGHT + 0.001]))
+        _hold(robot, "scoop", 0.02)
+        _place_clear_of(robot, rng, extra, bowl, clearance=0.15)
+        robot.set_food_visible(True)
+        episode = Episode(instruction=self.instruction(None), target="scoop", reference="bowl")
+        episode.colors = {**colors, "bowl": "silver", "scoop": "blue"}
+        episode.progress["poured"] = False
+        return episode
+
+    def instruction(self, episode: Episode | None) -> str:
+        return "pour the dog food into the bowl"
+
+    def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
+        if episode.progress["poured"] or robot.attached != "scoop":
+            return
+        position, rotation = robot.body_pose("scoop")
+        if rotation[2, 2] > np.cos(np.radians(self.POUR_TILT_DEG)):
+            return
+        episode.progress["poured"] = True
+        robot.set_food_visible(False)
+        lip = position + rotation @ (np.array(SCOOP_TRAY_CENTRE) + np.array([SCOOP_TRAY_HALF[0], 0, 0.01]))
+        across = np.linspace(-0.015, 0.015, FOOD)
+        for i in range(FOOD):
+            robot.set_in_scene(f"food{i}", True)
+            robot.set_body_pose(f"food{i}", lip + rotation[:, 1] * across[i] - rotation[:, 0] * 0.015 * (i % 2))
+        robot.settle(400)  # the time the pellets take to fall and roll to rest
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        bowl = robot.body_pose("bowl")[0]
+        inside = 0
+        for i in range(FOOD):
+            pellet = robot.body_pose(f"food{i}")[0]
+            inside += np.linalg.norm(pellet[:2] - bowl[:2]) < BOWL_RADIUS and pellet[2] < bowl[2] + BOWL_HALF_HEIGHT
+        return bool(episode.progress["poured"] and inside >= self.IN_BOWL)
+
+
 def _close_to(points: tuple[np.ndarray, ...], targets: tuple[np.ndarray, ...], within: float) -> bool:
     return all(np.linalg.norm(p - t) < within for p, t in zip(points, targets, strict=True))
 
@@ -750,13 +811,13 @@ TASKS: dict[str, Task] = {
     for task in (
         PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask(), SlideTask(), PullTask(),
         CloseLaptopTask(), PlayCarTask(), OpenTrashcanTask(), StampTask(), HideTask(), DrawLineTask(),
-        EraseWhiteboardTask(),
+        EraseWhiteboardTask(), PourTask(),
     )
 }  # fmt: skip
 """Task name (``--env.task``) -> task."""
 TASK_SETS: dict[str, tuple[str, ...]] = {
     "common": ("point", "pick", "place", "push", "move", "knock_over", "slide", "pull"),
-    "novel": ("draw_line", "play_car", "close_laptop", "erase_whiteboard", "open_trashcan", "stamp", "hide"),
+    "novel": ("draw_line", "pour", "play_car", "close_laptop", "erase_whiteboard", "open_trashcan", "stamp", "hide"),
 }
 """The paper's task sets by name (Fig. 4, in Appendix H's order), as far as the sim has them."""
 
