@@ -263,7 +263,17 @@ def test_task_sets_name_the_papers_sets():
     common = ["point", "pick", "place", "push", "move", "knock_over", "slide", "pull"]
     assert TeleopConfig(tasks=["common"]).tasks == common
     assert TeleopConfig(tasks=["point", "common"]).tasks == common
-    novel = ["draw_line", "pour", "play_car", "close_laptop", "erase_whiteboard", "open_trashcan", "stamp", "hide"]
+    novel = [
+        "draw_line",
+        "pour",
+        "open_cabinet",
+        "play_car",
+        "close_laptop",
+        "erase_whiteboard",
+        "open_trashcan",
+        "stamp",
+        "hide",
+    ]
     assert DemoConfig(tasks=["common", "novel"]).tasks == [*common, *novel]
     assert sorted(TASK_SETS["common"] + TASK_SETS["novel"]) == sorted(TASKS)
     with pytest.raises(ConfigError, match="or a set"):
@@ -452,4 +462,27 @@ def test_the_scoop_pours_only_once_tilted_past_60_degrees_and_the_food_must_land
     assert not pour_at(np.zeros(2), tilts=1) and not env.episode.progress["poured"], "45 degrees keeps it in"
     assert pour_at(np.zeros(2), tilts=2), "90 degrees over the bowl"
     assert not pour_at(np.array([0.0, 0.15]), tilts=2) and env.episode.progress["poured"], "poured beside it"
+    env.close()
+
+
+def test_the_cabinet_door_opens_only_when_its_handle_is_held_and_pulled():
+    def pull(close_on_handle: bool) -> float:
+        env.reset(seed=4)
+        for _ in range(2):
+            env.step(_primitive("tilt arm up 45 degrees"))
+        assert abs(env.robot.tcp_pose()[1][:, 2] @ [1, 0, 0]) > 0.99, "the tool points at the door"
+        handle = env.task.handle(env.robot)
+        _go(env, handle - np.array([0.08, 0, 0]))
+        _go(env, handle, gripper=GRIPPER_CLOSE if close_on_handle else GRIPPER_KEEP)
+        assert (env.robot.held_handle == "cabinet_handle") == close_on_handle
+        _go(env, handle - np.array([0.15, -0.05, 0]))
+        return env.robot.joint_position("cabinet_door")
+
+    env = TabletopEnv("open_cabinet", observation_width=32, observation_height=32, distractors=0)
+    assert pull(close_on_handle=True) > np.radians(40) and env.task.success(env.robot, env.episode)
+    assert env.task_description == "open the cabinet"
+    env.step(np.array([0, 0, 0, 0, 0, 0, 0, GRIPPER_OPEN]))
+    assert env.robot.held_handle is None
+    assert pull(close_on_handle=False) < np.radians(5), "open fingers slide off the handle"
+    assert not env.task.success(env.robot, env.episode)
     env.close()

@@ -21,6 +21,7 @@ from lerobot_clip_rt.data.session import run_episode
 from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.envs.scene import (
     BIN_LID_HALF,
+    CABINET_HANDLE,
     DIE_HALF,
     LID_HALF,
     SCOOP_TRAY_CENTRE,
@@ -244,12 +245,31 @@ def _pour(env: TabletopEnv) -> Iterator[Reach | Turn]:
         rim = _top(env, "bowl")
         return np.array([*(_position(env, "bowl")[:2] - after[:2]), rim + 0.06 - after[2]])
 
-    def pitch_left() -> float:
-        approach = env.robot.tcp_pose()[1][:, 2]  # (0, 0, -1) at home; tilting down by t: (-sin t, 0, -cos t)
-        return np.pi / 2 - float(np.arctan2(-approach[0], -approach[2]))
-
     yield Reach(before_tilting)
-    yield Turn(pitch_left, dim=PITCH_DIM)
+    yield Turn(lambda: np.pi / 2 - _pitch(env), dim=PITCH_DIM)
+
+
+def _pitch(env: TabletopEnv) -> float:
+    """The tool's tilt from pointing down (positive: tilted down, forward going down)."""
+    approach = env.robot.tcp_pose()[1][:, 2]  # (0, 0, -1) at home; tilted down by t: (-sin t, 0, -cos t)
+    return float(np.arctan2(-approach[0], -approach[2]))
+
+
+def _open_door(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
+    """Tilt the arm up to face the door, come to the handle from the front, grasp it and pull it to
+    where the handle is with the door 55 degrees open."""
+    task = env.task
+
+    def handle_at(angle: float) -> np.ndarray:
+        hinge, cabinet = env.robot.body_pose("cabinet_door")[0], env.robot.body_pose("cabinet")[1]
+        return hinge + cabinet @ Rotation.from_euler("z", -angle).apply(CABINET_HANDLE)
+
+    yield Gripper(open=True)
+    yield Turn(lambda: -np.pi / 2 - _pitch(env), dim=PITCH_DIM)
+    yield Reach(lambda: task.handle(env.robot) - np.array([0.08, 0, 0]))
+    yield Reach(lambda: task.handle(env.robot))
+    yield Gripper(open=False)
+    yield Reach(lambda: handle_at(np.radians(55)))
 
 
 def _draw_line(env: TabletopEnv) -> Iterator[Reach | Gripper]:
@@ -322,6 +342,8 @@ def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
         yield from _press_to_open(env, "trash_bin_lid")
     elif task == "pour":
         yield from _pour(env)
+    elif task == "open_cabinet":
+        yield from _open_door(env)
     elif task == "draw_line":
         yield from _draw_line(env)
     elif task == "erase_whiteboard":

@@ -12,7 +12,8 @@ positive roll tips the tool to the left (right-handed about x), negative pitch t
 (towards forward), and positive yaw and positive gripper rotation both turn the tool
 clockwise seen from above (so at the home pose they are the same motion, which is what the
 8D -> 7D fold of ``lerobot_clip_rt.vocabulary`` relies on). A grasp holds an object rigidly once the
-closing fingers contain it (a simplification of friction grasping; pushing stays physical).
+closing fingers contain it (a simplification of friction grasping; pushing stays physical), and
+a held door handle turns its door on its hinge to follow the hand.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from lerobot_clip_rt.envs.scene import ARM_JOINTS, FINGER_OPEN, INK_MARKS, scene_xml
+from lerobot_clip_rt.envs.scene import ARM_JOINTS, FINGER_OPEN, HINGED_HANDLES, INK_MARKS, scene_xml
 
 HOME_TCP = np.array([0.45, 0.0, 0.25])
 HOME_ROTATION = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -70,6 +71,8 @@ class TabletopRobot:
         self.gripper_body = self.model.body("gripper").id
         self.home_joints = self._solve_home()
         self.attached: str | None = None
+        self.held_handle: str | None = None
+        """A door handle (``HINGED_HANDLES``) in the closed fingers: its door follows the hand."""
         self._attach_offset = np.eye(4)
         self.gripper_open = True
         self._ink = np.array([self.model.geom(f"ink{i}").id for i in range(INK_MARKS)])
@@ -118,6 +121,7 @@ class TabletopRobot:
     def reset(self) -> None:
         if self.attached is not None:
             self._set_collisions(self.attached, True)
+        self._release_handle()
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self.arm_qpos] = self.home_joints
         self.data.qpos[self.finger_qpos] = FINGER_OPEN
@@ -212,18 +216,57 @@ class TabletopRobot:
             if self.attached is not None:
                 self._set_collisions(self.attached, True)
             self.attached = None
+            self._release_handle()
             self.data.ctrl[6:] = FINGER_OPEN
-        elif self.attached is None:
+        elif self.attached is None and self.held_handle is None:
             mujoco.mj_forward(self.model, self.data)
             self.attached = self._object_between_fingers(graspable)
             self.data.ctrl[6:] = 0.0
-            if self.attached is not None:
+            if self.attached is None:
+                self._grasp_handle()
+            else:
                 self._set_collisions(self.attached, False)
                 self.data.ctrl[6:] = min(FINGER_OPEN, float(self.model.geom(self.attached).size[0]))
                 self._attach_offset = np.linalg.inv(self._pose_matrix(*self._gripper_pose())) @ self._pose_matrix(
                     *self.body_pose(self.attached)
                 )
         self.settle(60)
+
+    def _grasp_handle(self) -> None:
+        """Hold a door handle that lies between the fingers: the door stops colliding (as a grasped
+        object does) and turns on its hinge to follow the hand (``_physics_step``)."""
+        position, rotation = self.tcp_pose()
+        for handle, joint in HINGED_HANDLES.items():
+            local = rotation.T @ (self.data.geom_xpos[self.model.geom(handle).id] - position)
+            if abs(local[0]) < FINGER_OPEN + 0.01 and abs(local[1]) < 0.03 and -0.07 < local[2] < 0.03:
+                self.held_handle = handle
+                self._door_collisions(joint, enabled=False)
+                self.data.ctrl[6:] = float(self.model.geom(handle).size[0])
+                return
+
+    def _release_handle(self) -> None:
+        if self.held_handle is not None:
+            self._door_collisions(HINGED_HANDLES[self.held_handle], enabled=True)
+        self.held_handle = None
+
+    def _door_collisions(self, joint: str, enabled: bool) -> None:
+        geoms = np.flatnonzero(self.model.geom_bodyid == self.model.joint(joint).bodyid[0])
+        self.model.geom_contype[geoms] = self.model.geom_conaffinity[geoms] = int(enabled)
+
+    def _turn_door_to_hand(self) -> None:
+        """Set the held handle's door to the hinge angle that brings the handle nearest the tool."""
+        joint = self.model.joint(HINGED_HANDLES[self.held_handle])
+        door = joint.bodyid[0]
+        hinge, frame = self.data.xpos[door], self.data.xmat[door].reshape(3, 3)
+        axis = frame @ joint.axis
+        handle = self.data.geom_xpos[self.model.geom(self.held_handle).id] - hinge
+        tool = self.tcp_pose()[0] - hinge
+        # Signed angle about the hinge axis from the handle's direction to the tool's.
+        turn = np.arctan2(axis @ np.cross(handle, tool), handle @ tool - (axis @ handle) * (axis @ tool))
+        angle = np.clip(self.data.qpos[joint.qposadr[0]] + turn, *joint.range)
+        self.data.qpos[joint.qposadr[0]] = angle
+        self.data.qvel[joint.dofadr[0]] = 0.0
+        mujoco.mj_kinematics(self.model, self.data)
 
     def set_in_scene(self, body: str, in_scene: bool) -> None:
         """Objects of the pool that an episode does not use float, collision-free, out of view."""
@@ -317,6 +360,8 @@ class TabletopRobot:
 
     def _physics_step(self) -> None:
         mujoco.mj_step(self.model, self.data)
+        if self.held_handle is not None:
+            self._turn_door_to_hand()
         if self.attached is not None:
             mujoco.mj_kinematics(self.model, self.data)
             pose = self._pose_matrix(*self._gripper_pose()) @ self._attach_offset

@@ -50,6 +50,14 @@ SCOOP_TRAY_CENTRE = (0.035, 0.0, -0.05)
 FOOD, FOOD_RADIUS = 6, 0.007
 """Dog food: pellets the scoop pours (free balls, in the scene only once poured)."""
 BOWL_RADIUS, BOWL_HALF_HEIGHT = 0.065, 0.02
+CABINET_HALF = (0.08, 0.1, 0.12)
+"""A cabinet on the table; its door is on the face towards the robot, hinged at its left edge."""
+CABINET_HANDLE = (-0.03, -0.17, 0.06)
+"""The handle's centre in the door's frame (its hinge): 3 cm in front of the door, near its free edge,
+6 cm above the middle (the arm, pointing forward, cannot come much lower without its forearm
+touching the table)."""
+HINGED_HANDLES = {"cabinet_handle": "cabinet_door"}
+"""Handles the gripper can hold (geom -> the hinge joint of the door they turn; see TabletopRobot)."""
 SHAPE_HALF = 0.015
 """The circle and the square printed on the whiteboard (a line is drawn from one to the other)."""
 INK_MARKS = 20
@@ -105,6 +113,7 @@ def _object_bodies() -> str:
         f'<body name="eraser" pos="9 6 -0.6"><freejoint/>'
         f'<geom name="eraser" type="box" size="{eraser}" mass="0.05" friction="1.0 0.01 0.001"/></body>'
     )
+    bodies.append(_cabinet())
     bodies.append(_scoop())
     bodies.append(_hollow_cylinder("bowl", (7, 7), BOWL_RADIUS, BOWL_HALF_HEIGHT, walls=14))
     bodies.extend(
@@ -145,6 +154,28 @@ def _hollow_cylinder(name: str, pool_xy: tuple, radius: float, half_height: floa
         f'<body name="{name}" pos="{pool_xy[0]} {pool_xy[1]} -0.6"><freejoint/>'
         f'<geom name="{name}" type="cylinder" size="{radius} {wall / 2}" pos="0 0 {-half_height + wall / 2}" '
         f'mass="0.02" friction="1.0 0.01 0.001"/>{ring}</body>'
+    )
+
+
+def _cabinet() -> str:
+    """A heavy box whose door (the body and hinge ``cabinet_door``, positive opens) swings out
+    towards the robot, with an upright bar handle (the geom ``cabinet_handle``)."""
+    x, y, z = CABINET_HALF
+    hx, hy, hz = CABINET_HANDLE
+    return (
+        f'<body name="cabinet" pos="10 6 -0.6"><freejoint/>'
+        f'<geom name="cabinet" type="box" size="{x} {y} {z}" mass="20" rgba="0.6 0.45 0.3 1"/>'
+        f'<body name="cabinet_door" pos="{-x - 0.005} {y} 0">'
+        f'<joint name="cabinet_door" type="hinge" axis="0 0 -1" range="0 1.9" damping="0.05"/>'
+        f'<geom type="box" size="0.004 {y} {z - 0.005}" pos="0 {-y} 0" mass="0.3" rgba="0.7 0.55 0.38 1"/>'
+        f'<geom name="cabinet_handle" type="cylinder" size="0.006 0.03" pos="{hx} {hy} {hz}" mass="0.02" '
+        f'friction="1.5 0.01 0.001" rgba="0.2 0.2 0.2 1"/>'
+        + "".join(
+            f'<geom type="box" size="{abs(hx) / 2} 0.004 0.004" pos="{hx / 2} {hy} {hz + dz}" mass="0.005" '
+            f'rgba="0.2 0.2 0.2 1"/>'
+            for dz in (0.022, -0.022)
+        )
+        + "</body></body>"
     )
 
 
@@ -289,11 +320,11 @@ def scene_xml(width: int, height: int) -> str:
             <joint name="elbow" axis="0 1 0" range="-3.0 3.0"/>
             <geom type="capsule" fromto="0 0 0 0 0 0.392" size="0.04" material="arm" mass="2.3"/>
             <body name="wrist1" pos="0 0 0.392" gravcomp="1">
-              <joint name="wrist_1" axis="0 1 0" range="-3.1416 3.1416"/>
+              <joint name="wrist_1" axis="0 1 0" range="-6.2832 6.2832"/>
               <geom type="cylinder" size="0.038 0.04" pos="0 0.05 0" quat="0.7071 0.7071 0 0" material="arm"
                     mass="1.2"/>
               <body name="wrist2" pos="0 0.093 0" gravcomp="1">
-                <joint name="wrist_2" axis="0 0 1" range="-3.1416 3.1416"/>
+                <joint name="wrist_2" axis="0 0 1" range="-6.2832 6.2832"/>
                 <geom type="cylinder" size="0.038 0.04" pos="0 0 0.05" material="arm" mass="1.2"/>
                 <body name="wrist3" pos="0 0 0.095" gravcomp="1">
                   <joint name="wrist_3" axis="0 1 0" range="-6.2832 6.2832"/>

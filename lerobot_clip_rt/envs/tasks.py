@@ -20,6 +20,8 @@ from lerobot_clip_rt.envs.scene import (
     BOARD_HALF,
     BOWL_HALF_HEIGHT,
     BOWL_RADIUS,
+    CABINET_HALF,
+    CABINET_HANDLE,
     CAR_HALF,
     COVER_CUP_HALF_HEIGHT,
     COVER_CUP_RADIUS,
@@ -63,11 +65,12 @@ KIND_OF.update({"tissue_box": "tissue box", "tissue": "tissue", "laptop": "lapto
 KIND_OF.update({"trash_bin": "trashcan", "stamp": "stamp", "cover_cup": "plastic cup", "bear": "toy bear"})
 KIND_OF.update({"marker": "marker", "whiteboard": "whiteboard", "eraser": "eraser", "scoop": "scoop", "bowl": "bowl"})
 KIND_OF.update({f"food{i}": "dog food" for i in range(FOOD)})
+KIND_OF["cabinet"] = "cabinet"
 REST_HEIGHT = {
     "cup": CUP_HALF_HEIGHT, "dice": DIE_HALF, "plate": PLATE_HALF_HEIGHT, "tissue box": TISSUE_BOX_HALF[2],
     "car": CAR_HALF[2], "eraser": ERASER_HALF[2], "whiteboard": BOARD_HALF[2], "marker": MARKER_HALF_LENGTH,
     "stamp": STAMP_HALF[2], "bowl": BOWL_HALF_HEIGHT, "dog food": FOOD_RADIUS,
-    "plastic cup": COVER_CUP_HALF_HEIGHT, "toy bear": BEAR_RADIUS,
+    "plastic cup": COVER_CUP_HALF_HEIGHT, "toy bear": BEAR_RADIUS, "cabinet": CABINET_HALF[2],
 }  # fmt: skip
 PLACEMENT_LOW, PLACEMENT_HIGH = np.array([0.35, -0.22]), np.array([0.62, 0.22])
 MIN_SEPARATION = 0.11
@@ -775,6 +778,43 @@ class PourTask(Task):
         return bool(episode.progress["poured"] and inside >= self.IN_BOWL)
 
 
+class OpenCabinetTask(Task):
+    """Novel: a cabinet stands somewhere on the table with its door towards the robot; tilt the arm
+    to face the door, grasp the upright handle and pull the door open (Appendix H).
+
+    The door turns on a MuJoCo hinge. Holding its handle is a simplification like the grasp: once
+    the fingers close on it, the door stops colliding and turns to the hinge angle that brings the
+    handle nearest the hand, until the fingers open. It counts as open at 40 degrees.
+    """
+
+    name, max_steps = "open_cabinet", 40
+    objects = ()
+    OPEN_RAD = np.radians(40)
+
+    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
+        extra, colors = _fixtures_and_distractors(robot, rng, ("cabinet",), (), distractors)
+        cabinet = np.array([rng.uniform(0.58, 0.64), rng.uniform(-0.1, 0.12)])
+        robot.set_body_pose("cabinet", np.array([*cabinet, CABINET_HALF[2] + 0.001]))
+        robot.turn_body("cabinet", float(rng.uniform(-0.25, 0.25)))
+        robot.set_joint_position("cabinet_door", 0.0)
+        # Clear of the cabinet and of the space in front of it, where the arm reaches for the handle.
+        _place_clear_of(robot, rng, extra, cabinet - np.array([0.12, 0]), clearance=np.array([0.2, 0.13]))
+        episode = Episode(instruction=self.instruction(None), target="cabinet")
+        episode.colors = {"cabinet": "brown", **colors}
+        return episode
+
+    def instruction(self, episode: Episode | None) -> str:
+        return "open the cabinet"
+
+    def handle(self, robot: TabletopRobot) -> np.ndarray:
+        """The handle's centre in the world."""
+        hinge, rotation = robot.body_pose("cabinet_door")
+        return hinge + rotation @ np.array(CABINET_HANDLE)
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        return robot.joint_position("cabinet_door") > self.OPEN_RAD
+
+
 def _close_to(points: tuple[np.ndarray, ...], targets: tuple[np.ndarray, ...], within: float) -> bool:
     return all(np.linalg.norm(p - t) < within for p, t in zip(points, targets, strict=True))
 
@@ -811,13 +851,23 @@ TASKS: dict[str, Task] = {
     for task in (
         PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask(), SlideTask(), PullTask(),
         CloseLaptopTask(), PlayCarTask(), OpenTrashcanTask(), StampTask(), HideTask(), DrawLineTask(),
-        EraseWhiteboardTask(), PourTask(),
+        EraseWhiteboardTask(), PourTask(), OpenCabinetTask(),
     )
 }  # fmt: skip
 """Task name (``--env.task``) -> task."""
 TASK_SETS: dict[str, tuple[str, ...]] = {
     "common": ("point", "pick", "place", "push", "move", "knock_over", "slide", "pull"),
-    "novel": ("draw_line", "pour", "play_car", "close_laptop", "erase_whiteboard", "open_trashcan", "stamp", "hide"),
+    "novel": (
+        "draw_line",
+        "pour",
+        "open_cabinet",
+        "play_car",
+        "close_laptop",
+        "erase_whiteboard",
+        "open_trashcan",
+        "stamp",
+        "hide",
+    ),
 }
 """The paper's task sets by name (Fig. 4, in Appendix H's order), as far as the sim has them."""
 
