@@ -40,6 +40,8 @@ WORKSPACE_HIGH = np.array([0.75, 0.4, 0.45])
 WAYPOINT_SPACING = 0.02
 SUBSTEPS_PER_WAYPOINT = 12
 MAX_SETTLE_SUBSTEPS = 150
+HIDDEN_GROUP = 3
+"""Geom group of what is not on the table; MuJoCo's renderer draws groups 0-2 by default."""
 SHEET_GRASP_COS = np.cos(np.radians(25))
 """A sheet is held when its thin axis is within 25 degrees of the fingers' opening axis."""
 
@@ -62,7 +64,13 @@ class TabletopRobot:
     def __init__(self, width: int = 128, height: int = 128):
         self.model = mujoco.MjModel.from_xml_string(scene_xml(width, height))
         self.data = mujoco.MjData(self.model)
-        self._ik_data = mujoco.MjData(self.model)
+        # IK runs on the arm alone: the same kinematic chain without the object pool, whose free
+        # bodies would make every one of its forward-kinematics passes several times dearer.
+        self._ik_model = mujoco.MjModel.from_xml_string(scene_xml(width, height, objects=False))
+        self._ik_data = mujoco.MjData(self._ik_model)
+        self._ik_qpos = np.array([self._ik_model.joint(j).qposadr[0] for j in ARM_JOINTS])
+        self._ik_dofs = np.array([self._ik_model.joint(j).dofadr[0] for j in ARM_JOINTS])
+        self._ik_tcp = self._ik_model.site("tcp").id
         self.arm_qpos = np.array([self.model.joint(j).qposadr[0] for j in ARM_JOINTS])
         self.arm_dofs = np.array([self.model.joint(j).dofadr[0] for j in ARM_JOINTS])
         self.limits = np.array([self.model.joint(j).range for j in ARM_JOINTS])
@@ -98,9 +106,8 @@ class TabletopRobot:
 
     # ------------------------------------------------------------------------------ state
 
-    def tcp_pose(self, data: mujoco.MjData | None = None) -> tuple[np.ndarray, np.ndarray]:
-        data = self.data if data is None else data
-        return data.site_xpos[self.tcp].copy(), data.site_xmat[self.tcp].reshape(3, 3).copy()
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.data.site_xpos[self.tcp].copy(), self.data.site_xmat[self.tcp].reshape(3, 3).copy()
 
     def body_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         body = self.data.body(name)
@@ -130,6 +137,7 @@ class TabletopRobot:
         self.attached = None
         self.gripper_open = True
         self.model.geom_pos[self._decals] = self._decals_hidden
+        self.model.geom_group[self._decals] = HIDDEN_GROUP
         self.ink_used = 0
         mujoco.mj_forward(self.model, self.data)
 
@@ -158,6 +166,7 @@ class TabletopRobot:
         """Take a decal off the table (wiped ink)."""
         geom = self.model.geom(geom).id
         self.model.geom_pos[geom] = self._decals_hidden[np.flatnonzero(self._decals == geom)[0]]
+        self.model.geom_group[geom] = HIDDEN_GROUP
         mujoco.mj_kinematics(self.model, self.data)
 
     def show_decal(self, geom: int | str, position: np.ndarray, rgba: tuple[float, float, float, float]) -> None:
@@ -166,6 +175,7 @@ class TabletopRobot:
         geom = self.model.geom(geom).id
         self.model.geom_pos[geom] = position
         self.model.geom_rgba[geom] = rgba
+        self.model.geom_group[geom] = 0
         mujoco.mj_kinematics(self.model, self.data)
 
     def settle(self, substeps: int = MAX_SETTLE_SUBSTEPS) -> None:
@@ -269,8 +279,10 @@ class TabletopRobot:
         mujoco.mj_kinematics(self.model, self.data)
 
     def set_in_scene(self, body: str, in_scene: bool) -> None:
-        """Objects of the pool that an episode does not use float, collision-free, out of view."""
+        """Objects of the pool that an episode does not use float, collision-free, out of view and
+        out of the renderer's geom groups (it draws groups 0-2: drawing the whole pool costs 15%)."""
         self.model.body_gravcomp[self._parts_of(body)] = 0.0 if in_scene else 1.0
+        self.model.geom_group[self._geoms_of(body)] = 0 if in_scene else HIDDEN_GROUP
         self._set_collisions(body, in_scene)
         if not in_scene:
             self.set_body_pose(body, self.model.body(body).pos)
@@ -376,24 +388,24 @@ class TabletopRobot:
 
         Starts from ``seed`` and stays within the joint limits. Returns the best solution found.
         """
-        data = self._ik_data
-        data.qpos[:] = self.data.qpos
+        model, data = self._ik_model, self._ik_data
         q = seed.copy()
-        jac_position = np.zeros((3, self.model.nv))
-        jac_rotation = np.zeros((3, self.model.nv))
+        jac_position = np.zeros((3, model.nv))
+        jac_rotation = np.zeros((3, model.nv))
         damping = 1e-4
         for _ in range(iterations):
-            data.qpos[self.arm_qpos] = q
-            mujoco.mj_kinematics(self.model, data)
-            mujoco.mj_comPos(self.model, data)
-            current_position, current_rotation = self.tcp_pose(data)
+            data.qpos[self._ik_qpos] = q
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_comPos(model, data)
+            current_position = data.site_xpos[self._ik_tcp]
+            current_rotation = data.site_xmat[self._ik_tcp].reshape(3, 3)
             error = np.concatenate(
                 [position - current_position, Rotation.from_matrix(rotation @ current_rotation.T).as_rotvec() * 0.3]
             )
             if np.linalg.norm(error[:3]) < 1e-4 and np.linalg.norm(error[3:]) < 3e-4:
                 break
-            mujoco.mj_jacSite(self.model, data, jac_position, jac_rotation, self.tcp)
-            jacobian = np.vstack([jac_position[:, self.arm_dofs], 0.3 * jac_rotation[:, self.arm_dofs]])
+            mujoco.mj_jacSite(model, data, jac_position, jac_rotation, self._ik_tcp)
+            jacobian = np.vstack([jac_position[:, self._ik_dofs], 0.3 * jac_rotation[:, self._ik_dofs]])
             step = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + damping * np.eye(6), error)
             q = np.clip(q + step, self.limits[:, 0], self.limits[:, 1])
         return q

@@ -277,8 +277,9 @@ def _finger(name: str, side: int) -> str:
     )
 
 
-def scene_xml(width: int, height: int) -> str:
-    """The MJCF of the table, arm, gripper, object pool and the fixed camera.
+def scene_xml(width: int, height: int, objects: bool = True) -> str:
+    """The MJCF of the table, arm, gripper, object pool and the fixed camera (``objects=False``:
+    without the pool, the model that inverse kinematics runs on).
 
     The camera faces the arm across the table and the fingers are dark against the light table:
     at the tiny backbone's 64 px, closing the gripper then changes 39-45 pixels instead of 13-22
@@ -343,8 +344,7 @@ def scene_xml(width: int, height: int) -> str:
         </body>
       </body>
     </body>
-    {_object_bodies()}
-    {_ink_marks()}
+    {_object_bodies() + _ink_marks() if objects else ""}
   </worldbody>
   <contact>
     <exclude body1="base" body2="shoulder"/>
@@ -357,7 +357,7 @@ def scene_xml(width: int, height: int) -> str:
     <exclude body1="gripper" body2="finger_left"/>
     <exclude body1="gripper" body2="finger_right"/>
     <exclude body1="finger_left" body2="finger_right"/>
-    <exclude body1="trash_bin" body2="trash_bin_lid"/>
+    {'<exclude body1="trash_bin" body2="trash_bin_lid"/>' if objects else ""}
   </contact>
   <actuator>
     {"".join(f'<position name="{j}" joint="{j}"/>' for j in ARM_JOINTS)}

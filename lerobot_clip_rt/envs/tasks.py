@@ -1,8 +1,8 @@
 """The paper's Common and Novel tasks in the tabletop sim: scene sampling, instructions and success checks.
 
 Eight of the nine Common tasks (Appendix H): Point, Pick, Place, Push, Move, Knock Over, Slide
-and Pull; eight of the nine Novel tasks: Draw a Line, Pour, Play with the Car, Close the Laptop,
-Erase the Whiteboard, Open the Trashcan, Stamp and Hide. Each episode draws object kinds,
+and Pull; the nine Novel tasks: Draw a Line, Pour, Open the Cabinet, Play with the Car, Close the
+Laptop, Erase the Whiteboard, Open the Trashcan, Stamp and Hide. Each episode draws object kinds,
 colours and placements from the env's seed; the instruction is phrased like the paper's ("point
 at the yellow cup", "push the red dice to the blue dice", "pull out the tissue").
 """
