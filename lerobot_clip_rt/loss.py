@@ -80,16 +80,24 @@ def gather_batches(*tensors: Tensor) -> tuple[Tensor, ...]:
 
     With ``accelerate launch`` on N GPUs every process then scores the global batch, so the
     loss sees N x B in-batch negatives; float tensors keep their gradient through the gather.
+    Processes may hold different numbers of rows (hold frames are dropped per process): rows are
+    padded to the largest count for the collective and trimmed after it.
     Without torch.distributed (or with one process) the tensors come back unchanged.
     """
     if not (dist.is_available() and dist.is_initialized()) or dist.get_world_size() == 1:
         return tensors
+    rows = torch.tensor([len(tensors[0])], device=tensors[0].device)
+    counts = [torch.empty_like(rows) for _ in range(dist.get_world_size())]
+    dist.all_gather(counts, rows)
+    counts = [int(c) for c in counts]
+    longest = max(counts)
     gathered = []
     for tensor in tensors:
+        padded = F.pad(tensor, (0, 0) * (tensor.dim() - 1) + (0, longest - len(tensor)))
         if tensor.requires_grad:
-            gathered.append(torch.cat(dist_nn.all_gather(tensor), dim=0))
+            parts = dist_nn.all_gather(padded)
         else:
-            parts = [torch.empty_like(tensor) for _ in range(dist.get_world_size())]
-            dist.all_gather(parts, tensor.contiguous())
-            gathered.append(torch.cat(parts, dim=0))
+            parts = [torch.empty_like(padded) for _ in counts]
+            dist.all_gather(parts, padded.contiguous())
+        gathered.append(torch.cat([part[:count] for part, count in zip(parts, counts, strict=True)], dim=0))
     return tuple(gathered)

@@ -45,13 +45,21 @@ OPEN_PRIMITIVE = 57
 CLOSE_TYPE = 48
 OPEN_TYPE = 49
 NO_MOTION = -1
+"""Label of a step with no dominant motion and no gripper event (dropped for training)."""
 MATCH_TOLERANCE = 2e-4
 """An action equals a primitive when every component is within this (metres or radians): tight
 enough that a motion the workspace shortened (9.5 cm) is not labelled as the 10 cm primitive, loose
 enough for float32 round trips and the LLM's degrees (radians(5) against the table's 0.0872)."""
-"""Label of a step with no dominant motion and no gripper event (dropped for training)."""
 
 GRIPPER_KEEP, GRIPPER_CLOSE, GRIPPER_OPEN = -1.0, 0.0, 1.0
+HOLD = np.array([0, 0, 0, 0, 0, 0, 0, GRIPPER_KEEP], dtype=np.float32)
+"""The 8D action that moves nothing: what a language teleoperator sends while nobody speaks."""
+
+
+def is_hold(actions: np.ndarray) -> np.ndarray:
+    """(N,) True for 8D rows that move nothing and keep the gripper: frames without supervision."""
+    actions = np.asarray(actions, dtype=np.float32)
+    return (np.abs(actions[:, :7]).max(axis=1) <= MATCH_TOLERANCE) & (actions[:, 7] < -0.5)
 
 
 def _signed_steps(steps: tuple) -> list:

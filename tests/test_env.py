@@ -186,12 +186,15 @@ def test_importing_the_plugin_registers_names_only(tmp_path):
     code = (
         "import os, sys, gymnasium, lerobot_policy_clip_rt\n"
         "from lerobot.envs.configs import EnvConfig\n"
+        "from lerobot.robots import RobotConfig\n"
+        "from lerobot.teleoperators import TeleoperatorConfig\n"
         "print('mujoco' in sys.modules, os.environ.get('MUJOCO_GL'), 'clip_rt_tabletop/pick' in gymnasium.registry,"
-        " 'clip_rt_tabletop' in EnvConfig.get_known_choices())"
+        " 'clip_rt_tabletop' in EnvConfig.get_known_choices(), 'clip_rt_tabletop' in RobotConfig.get_known_choices(),"
+        " 'clip_rt_language' in TeleoperatorConfig.get_known_choices())"
     )
     run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-3000:]
-    assert run.stdout.split() == ["False", "None", "True", "True"]
+    assert run.stdout.split() == ["False", "None", "True", "True", "True", "True"]
     assert not any(tmp_path.iterdir())
 
 

@@ -83,13 +83,13 @@ def test_gradients_reach_both_towers():
         assert grad is not None and grad.abs().sum() > 0, name
 
 
-def _gathered_loss_worker(rank: int, world: int, port: int, results) -> None:
+def _gathered_loss_worker(rank: int, world: int, port: int, first_rows: int, results) -> None:
     import torch.distributed as dist
 
     dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
     try:
         context, supervision, keys, scale = _global_batch()
-        local = slice(rank * 3, rank * 3 + 3)
+        local = slice(0, first_rows) if rank == 0 else slice(first_rows, 6)
         mine_c = context[local].clone().requires_grad_(True)
         mine_s = supervision[local].clone().requires_grad_(True)
         all_c, all_s, all_keys = gather_batches(mine_c, mine_s, keys[local])
@@ -107,7 +107,8 @@ def _global_batch():
     return context, supervision, torch.tensor([0, 1, 0, 2, 1, 3]), torch.tensor(2.0)
 
 
-def test_gathered_loss_over_two_processes_equals_the_loss_on_the_global_batch():
+@pytest.mark.parametrize("first_rows", [3, 4], ids=["equal shares", "unequal shares"])
+def test_gathered_loss_over_two_processes_equals_the_loss_on_the_global_batch(first_rows):
     import socket
 
     import torch.multiprocessing as mp
@@ -116,7 +117,7 @@ def test_gathered_loss_over_two_processes_equals_the_loss_on_the_global_batch():
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
     results = mp.Manager().dict()
-    mp.spawn(_gathered_loss_worker, args=(2, port, results), nprocs=2, join=True)
+    mp.spawn(_gathered_loss_worker, args=(2, port, first_rows, results), nprocs=2, join=True)
     context, supervision, keys, scale = _global_batch()
     context.requires_grad_(True)
     expected = contrastive_imitation_loss(context, supervision, keys, scale)
@@ -126,4 +127,5 @@ def test_gathered_loss_over_two_processes_equals_the_loss_on_the_global_batch():
         assert loss == pytest.approx(expected.item(), rel=1e-6)
         assert torch.equal(gathered_keys, keys)
         # each process holds the global loss; DDP averages, so the local gradient is world x the share
-        torch.testing.assert_close(grad, 2 * context.grad[rank * 3 : rank * 3 + 3], rtol=1e-5, atol=1e-6)
+        local = slice(0, first_rows) if rank == 0 else slice(first_rows, 6)
+        torch.testing.assert_close(grad, 2 * context.grad[local], rtol=1e-5, atol=1e-6)

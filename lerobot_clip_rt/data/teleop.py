@@ -35,7 +35,7 @@ from lerobot_clip_rt.data.episodes import (
 )
 from lerobot_clip_rt.data.operator import ScriptedOperator
 from lerobot_clip_rt.data.session import EpisodeOutcome, Translator, run_episode
-from lerobot_clip_rt.data.translate import LLMTranslator, OfflineTranslator
+from lerobot_clip_rt.data.translate import TRANSLATORS, make_translator
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import TASK_SETS, TASKS, expand_task_sets
 from lerobot_clip_rt.errors import ConfigError, parse_config
@@ -73,14 +73,10 @@ class TeleopConfig:
             )
         if self.operator not in ("human", "scripted"):
             raise ConfigError("--operator must be 'human' or 'scripted'")
-        if self.translator not in ("offline", "llm"):
+        if self.translator not in TRANSLATORS:
             raise ConfigError("--translator must be 'offline' or 'llm'")
         if self.workers < 1 or (self.workers > 1 and self.operator != "scripted"):
             raise ConfigError("--workers must be >= 1, and above 1 only with --operator=scripted")
-
-
-def make_translator(config: TeleopConfig) -> Translator:
-    return LLMTranslator(config.llm) if config.translator == "llm" else OfflineTranslator()
 
 
 class OperatorQuit(Exception):
@@ -135,7 +131,7 @@ def collect(config: TeleopConfig) -> dict[str, dict[str, int]]:
 
 
 def _collect_task(config: TeleopConfig, task_index: int, task: str) -> dict[str, int]:
-    translator = make_translator(config)
+    translator = make_translator(config.translator, config.llm)
     size = config.image_size
     env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors)
     folder = claim_task_folder(config.output, task_index, task)

@@ -262,3 +262,13 @@ class LLMTranslator:
             if action[dim] != 0:
                 action[dim] = math.copysign(_table_angle(abs(math.degrees(action[dim]))), action[dim])
         return validate_action(action, text)
+
+
+TRANSLATORS = ("offline", "llm")
+
+
+def make_translator(kind: str, llm: LLMConfig) -> OfflineTranslator | LLMTranslator:
+    """The translator named ``kind``: ``offline`` (the grammar) or ``llm`` (the endpoint ``llm``)."""
+    if kind not in TRANSLATORS:
+        raise ValueError(f"unknown translator '{kind}'; choose one of {', '.join(TRANSLATORS)}")
+    return LLMTranslator(llm) if kind == "llm" else OfflineTranslator()

@@ -25,10 +25,13 @@ from lerobot_clip_rt.policies.common.modeling_clip_backbone import ClipBackboneP
 from lerobot_clip_rt.supervision import VOCABULARY_FILE, SupervisionTable
 from lerobot_clip_rt.vocabulary import (
     GRIPPER_KEEP,
+    MATCH_TOLERANCE,
     NO_MOTION,
     MotionVocabulary,
     fold_gripper_rotation,
+    is_hold,
     sample_paraphrase,
+    supervision_for,
 )
 
 INDEX = "index"
@@ -119,8 +122,8 @@ class ClipRTPolicy(ClipBackbonePolicy):
             if text and not tokens:
                 continue
             if motion_ids[i] == NO_MOTION:
-                where = f"frame index {int(batch[INDEX][i])}" if INDEX in batch else f"batch row {i}"
-                raise ValueError(f"{where}: no supervision text and its action matches no primitive")
+                texts[i] = self._describe_free_form(actions[i].cpu().numpy(), i, batch)
+                continue
             pid = int(motion_ids[i])
             if tokens:
                 texts[i] = self.scored_texts[pid]
@@ -128,7 +131,20 @@ class ClipRTPolicy(ClipBackbonePolicy):
                 texts[i] = sample_paraphrase(pid, random) if self._has_paraphrases else self.vocabulary.texts[pid]
         return texts, torch.from_numpy(motion_ids).to(actions.device)
 
+    def _describe_free_form(self, action: np.ndarray, row: int, batch: dict[str, Any]) -> str:
+        """Words for a frame with no text whose action is no primitive: a one-axis free-form amount
+        ("move left 7 cm" recorded through lerobot-record) is described as the translator reads it."""
+        if action.shape == (8,) and self.config.action_representation != "tokens":
+            moving = np.abs(action[:7]) > MATCH_TOLERANCE
+            if moving.sum() == 1 and action[7] < -0.5:
+                return supervision_for(action)
+        where = f"frame index {int(batch[INDEX][row])}" if INDEX in batch else f"batch row {row}"
+        raise ValueError(f"{where}: no supervision text, and its action {action.tolist()} matches no primitive")
+
     def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
+        batch = _without_holds(batch)
+        if len(batch[ACTION]) == 0 and not _distributed():  # nobody spoke during any of these frames
+            return self.backbone.logit_scale * 0.0, {"contrastive_batch": 0.0}
         texts, motion_ids = self.supervision_targets(batch)
         context = self.backbone.context(*self.embed(batch, for_loss=True))
         scored = list(self.scored_texts) if self.config.contrast_primitives else []
@@ -202,3 +218,26 @@ class ClipRTPolicy(ClipBackbonePolicy):
     def select_action(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
         """(B, action_dim): the lookup action of the best-scoring primitive."""
         return self.actions_of(self.score_primitives(batch).argmax(dim=1))
+
+
+def _without_holds(batch: dict[str, Any]) -> dict[str, Any]:
+    """The batch without its HOLD frames (lerobot-record's ticks while nobody spoke): they carry
+    no supervision. Datasets from the project's converters have none."""
+    actions = batch[ACTION]
+    if actions.shape[-1] != 8:
+        return batch
+    keep = ~is_hold(actions.detach().cpu().numpy())
+    if keep.all():
+        return batch
+    rows = torch.from_numpy(keep)
+    size = len(actions)
+    return {
+        key: value[rows.to(value.device)] if isinstance(value, Tensor) and len(value) == size
+        else [v for v, k in zip(value, keep, strict=True) if k] if isinstance(value, list) and len(value) == size
+        else value
+        for key, value in batch.items()
+    }  # fmt: skip
+
+
+def _distributed() -> bool:
+    return torch.distributed.is_available() and torch.distributed.is_initialized()

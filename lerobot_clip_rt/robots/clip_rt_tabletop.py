@@ -1,0 +1,155 @@
+"""``ClipRTTabletop``: the tabletop env behind LeRobot's ``Robot`` interface.
+
+The same ``TabletopEnv`` that ``lerobot-eval`` steps is driven here by LeRobot's robot loops
+(lerobot-record, lerobot-teleoperate, lerobot-rollout), so every real-robot command line runs,
+and is tested, on this machine. The robot plays the person who resets the scene: when a scene is
+solved or its step budget is used up, the outcome is logged and the next observation comes from
+a new scene.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+from lerobot.robots.robot import Robot
+
+from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES, CAMERA, STATE_NAMES, ClipRTTabletopConfig
+from lerobot_clip_rt.vocabulary import is_hold
+
+logger = logging.getLogger(__name__)
+
+MAX_SCENE_DRAWS = 2000
+"""Seeds tried for a scene with the requested instruction before giving up."""
+
+
+class ClipRTTabletop(Robot):
+    config_class = ClipRTTabletopConfig
+    name = "clip_rt_tabletop"
+
+    def __init__(self, config: ClipRTTabletopConfig):
+        super().__init__(config)
+        self.config = config
+        self.env: TabletopEnv | None = None
+        self.results: list[tuple[str, bool, int]] = []
+        """(instruction, solved, steps) of every finished scene."""
+        self._next_seed = config.seed
+        self._scene_over = False
+        self._held: dict | None = None
+        self._observed = False
+
+    @property
+    def observation_features(self) -> dict:
+        size = self.config.image_size
+        return {CAMERA: (size, size, 3), **dict.fromkeys(STATE_NAMES, float)}
+
+    @property
+    def cameras(self) -> dict[str, tuple[int, int, int]]:
+        """The one rendered camera and its frame shape (LeRobot's scripts size their image writers by it)."""
+        return {CAMERA: self.observation_features[CAMERA]}
+
+    @property
+    def action_features(self) -> dict:
+        return dict.fromkeys(ACTION_NAMES, float)
+
+    @property
+    def is_connected(self) -> bool:
+        return self.env is not None
+
+    @property
+    def is_calibrated(self) -> bool:
+        return True
+
+    def connect(self, calibrate: bool = True) -> None:
+        if self.env is not None:
+            raise RuntimeError(f"{self} is already connected")
+        size = self.config.image_size
+        self.env = TabletopEnv(
+            self.config.task,
+            observation_width=size,
+            observation_height=size,
+            episode_length=self.config.episode_length,
+            distractors=self.config.distractors,
+        )
+        self._new_scene()
+
+    def calibrate(self) -> None:
+        """Nothing to calibrate in simulation."""
+
+    def configure(self) -> None:
+        """Nothing to configure in simulation."""
+
+    @property
+    def instruction(self) -> str:
+        """The current scene's instruction."""
+        return self._env().task_description
+
+    def get_observation(self) -> dict[str, Any]:
+        env = self._env()
+        if self._scene_over:
+            self._new_scene()
+        state = env.state()
+        self._observed = True
+        return {CAMERA: env.camera_image(), **{name: float(v) for name, v in zip(STATE_NAMES, state, strict=True)}}
+
+    def send_action(self, action: dict[str, Any]) -> dict[str, Any]:
+        """Execute one 8D end-effector delta; returns the executed one (after workspace clipping).
+
+        The sim advances one step per control tick, and a tick begins with ``get_observation``:
+        LeRobot's loops observe, then act. A delta is a relative motion, so anything else sent in
+        the same tick is not executed:
+
+        * the same action object sent again (how LeRobot holds a robot still, in DAgger's pause);
+        * further commands before the next observation (DAgger's smooth handover between policy
+          and teleoperator, which interpolates absolute targets);
+        * a pose with the state's keys (lerobot-rollout returning to the start; the next scene
+          starts at home anyway).
+
+        ``HOLD`` (move nothing, what the language teleoperator sends while nobody speaks) takes no
+        sim step, so waiting for a person never uses up a scene's step budget.
+        """
+        env = self._env()
+        if action is self._held or not self._observed or not action or set(action) <= set(STATE_NAMES):
+            return {}
+        missing = [name for name in ACTION_NAMES if name not in action]
+        if missing:
+            raise KeyError(f"{self}: the action lacks {missing}; it needs {list(ACTION_NAMES)}")
+        command = np.array([action[name] for name in ACTION_NAMES], dtype=np.float32)
+        self._held, self._observed = action, False
+        if is_hold(command[None])[0]:
+            return dict(zip(ACTION_NAMES, command.tolist(), strict=True))
+        _, _, terminated, truncated, info = env.step(command)
+        if terminated or truncated:
+            self.results.append((env.task_description, bool(terminated), env.steps))
+            solved = sum(solved for _, solved, _ in self.results)
+            logger.info("%s: scene %d %s after %d steps: %s (%d of %d solved)", self.name, len(self.results),
+                        "solved" if terminated else "not solved", env.steps, env.task_description, solved,
+                        len(self.results))  # fmt: skip
+            self._scene_over = True
+        return dict(zip(ACTION_NAMES, info["executed_action"].tolist(), strict=True))
+
+    def disconnect(self) -> None:
+        if self.env is not None:
+            self.env.close()
+            self.env = None
+
+    def _env(self) -> TabletopEnv:
+        if self.env is None:
+            raise RuntimeError(f"{self} is not connected")
+        return self.env
+
+    def _new_scene(self) -> None:
+        env, wanted = self._env(), self.config.instruction
+        for _ in range(MAX_SCENE_DRAWS):
+            env.reset(seed=self._next_seed)
+            self._next_seed += 1
+            if wanted is None or env.task_description.lower() == wanted.strip().lower():
+                self._scene_over = False
+                logger.info("%s: new scene (seed %d): %s", self.name, self._next_seed - 1, env.task_description)
+                return
+        raise ValueError(
+            f"--robot.instruction='{wanted}': no '{self.config.task}' scene among {MAX_SCENE_DRAWS} seeds from "
+            f"{self._next_seed - MAX_SCENE_DRAWS} has it; the last one drawn was '{env.task_description}'"
+        )

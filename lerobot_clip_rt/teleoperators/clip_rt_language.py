@@ -1,0 +1,155 @@
+"""``ClipRTLanguage``: typed natural-language supervision as a LeRobot teleoperator.
+
+LeRobot's loops ask a teleoperator for an action at every tick. This one answers with the
+translation of the next line the person typed (the same translators and validation as
+``clip-rt-teleop``), or with ``HOLD`` (move nothing) when no new line has come: a person speaks
+far more slowly than the loop runs. Refused lines are reported and never executed.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import select
+import stat
+import sys
+import threading
+from pathlib import Path
+from typing import IO, Any
+
+from lerobot.teleoperators.teleoperator import Teleoperator
+
+from lerobot_clip_rt.data.episodes import DONE, HELP
+from lerobot_clip_rt.data.translate import TranslationError, make_translator
+from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES
+from lerobot_clip_rt.teleoperators.config_clip_rt_language import STDIN, ClipRTLanguageConfig
+from lerobot_clip_rt.vocabulary import HOLD, MotionVocabulary, supervision_for
+
+logger = logging.getLogger(__name__)
+
+POLL_S = 0.1
+"""How often the reader thread checks for the end of the session while no line comes."""
+
+
+class ClipRTLanguage(Teleoperator):
+    config_class = ClipRTLanguageConfig
+    name = "clip_rt_language"
+
+    def __init__(self, config: ClipRTLanguageConfig):
+        super().__init__(config)
+        self.config = config
+        self.translator = make_translator(config.translator, config.llm)
+        self._lines: queue.Queue[str | None] = queue.Queue()
+        self._stream: IO[str] | None = None
+        self._closed_reported = False
+        self._stop = threading.Event()
+        self._reader: threading.Thread | None = None
+
+    @property
+    def action_features(self) -> dict:
+        return dict.fromkeys(ACTION_NAMES, float)
+
+    @property
+    def feedback_features(self) -> dict:
+        return {}
+
+    @property
+    def is_connected(self) -> bool:
+        return self._stream is not None
+
+    @property
+    def is_calibrated(self) -> bool:
+        return True
+
+    def connect(self, calibrate: bool = True) -> None:
+        if self._stream is not None:
+            raise RuntimeError(f"{self} is already connected")
+        self._stream = sys.stdin if self.config.input == STDIN else _open_commands(Path(self.config.input))
+        self._stop.clear()
+        self._reader = threading.Thread(target=self._read, args=(self._stream.fileno(),), daemon=True)
+        self._reader.start()
+        where = "standard input" if self.config.input == STDIN else self.config.input
+        logger.info("%s: type motions such as 'move left a lot' into %s, one per line ('help' lists them)",
+                    self.name, where)  # fmt: skip
+
+    def calibrate(self) -> None:
+        """Nothing to calibrate: the device is a keyboard."""
+
+    def configure(self) -> None:
+        """Nothing to configure."""
+
+    def get_action(self) -> dict[str, Any]:
+        """The next typed line's action, or HOLD when none is waiting (never blocks)."""
+        if self._stream is None:
+            raise RuntimeError(f"{self} is not connected")
+        while True:
+            try:
+                line = self._lines.get_nowait()
+            except queue.Empty:
+                return _action(HOLD)
+            if line is None:
+                if not self._closed_reported:
+                    logger.info("%s: the input has ended; the robot holds from now on", self.name)
+                    self._closed_reported = True
+                return _action(HOLD)
+            text = line.strip()
+            if not text:
+                continue
+            if text.lower() == HELP:
+                logger.info("%s: say a motion in your own words, such as: %s", self.name,
+                            "; ".join(MotionVocabulary.default().texts))  # fmt: skip
+                continue
+            if text.lower() == DONE:
+                logger.info("%s: end the episode with LeRobot's key: right arrow, or 'n' in its terminal", self.name)
+                continue
+            try:
+                translation = self.translator.translate(text)
+            except TranslationError as err:
+                logger.warning("%s: not executed: %s", self.name, err)
+                continue
+            logger.info("%s: '%s' -> %s", self.name, text, supervision_for(translation.action))
+            return _action(translation.action)
+
+    def send_feedback(self, feedback: dict[str, Any]) -> None:
+        """A keyboard cannot be moved; feedback is ignored."""
+
+    def disconnect(self) -> None:
+        if self._stream is None:
+            return
+        self._stop.set()
+        self._reader.join(timeout=2 * POLL_S)
+        if self._stream is not sys.stdin:
+            self._stream.close()
+        self._stream = None
+
+    def _read(self, fd: int) -> None:
+        """Queue whole lines from ``fd`` until its end or ``disconnect``; unbuffered, so lines that
+        arrive together are all queued at once and a pending read never outlives the session."""
+        pending = b""
+        while not self._stop.is_set():
+            if not select.select([fd], [], [], POLL_S)[0]:
+                continue
+            chunk = os.read(fd, 4096)
+            if not chunk:
+                break
+            *lines, pending = (pending + chunk).split(b"\n")
+            for line in lines:
+                self._lines.put(line.decode("utf-8", errors="replace"))
+        if pending:
+            self._lines.put(pending.decode("utf-8", errors="replace"))
+        self._lines.put(None)
+
+
+def _action(values: Any) -> dict[str, float]:
+    return {name: float(v) for name, v in zip(ACTION_NAMES, values, strict=True)}
+
+
+def _open_commands(path: Path) -> IO[str]:
+    """A named pipe opened for reading without waiting for a writer, and never at end of input
+    when a writer leaves (it is opened for writing too); a regular file is read once."""
+    if not path.exists():
+        os.mkfifo(path)
+    if stat.S_ISFIFO(path.stat().st_mode):
+        return open(os.open(path, os.O_RDWR), encoding="utf-8")
+    return path.open(encoding="utf-8")

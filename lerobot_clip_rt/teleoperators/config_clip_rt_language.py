@@ -1,0 +1,31 @@
+"""Config of the language teleoperator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.teleoperators.config import TeleoperatorConfig
+
+from lerobot_clip_rt.data.translate import TRANSLATORS
+from lerobot_clip_rt.errors import ConfigError
+from lerobot_clip_rt.llm import LLMConfig
+
+STDIN = "-"
+
+
+@TeleoperatorConfig.register_subclass("clip_rt_language")
+@dataclass(kw_only=True)
+class ClipRTLanguageConfig(TeleoperatorConfig):
+    """A person types motions ("move left a lot"); each line becomes one 8D end-effector delta."""
+
+    # Where the commands come from, one per line: "-" is standard input; a path is read as a
+    # named pipe (created when missing), so a person can type into it from a second terminal
+    # (`cat > PATH`) while LeRobot's own key controls read the first.
+    input: str = STDIN
+    # offline (the grammar, no network) or llm (an OpenAI-compatible endpoint, --teleop.llm.*).
+    translator: str = "offline"
+    llm: LLMConfig = field(default_factory=LLMConfig)
+
+    def __post_init__(self) -> None:
+        if self.translator not in TRANSLATORS:
+            raise ConfigError(f"--teleop.translator must be one of {', '.join(TRANSLATORS)}, not '{self.translator}'")
