@@ -18,7 +18,7 @@ from lerobot_clip_rt import ClipRTConfig
 from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 from lerobot_clip_rt.supervision import VOCABULARY_FILE
-from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary, phrase_to_primitive
+from lerobot_clip_rt.vocabulary import HOLD, LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary, phrase_to_primitive
 
 
 def _features(action_dim: int = 8) -> dict:
@@ -211,3 +211,27 @@ def test_text_embeddings_skip_padding_exactly():
         torch.testing.assert_close(backbone.encode_text(texts), reference, rtol=1e-5, atol=1e-5)
         repeated = backbone.encode_text(texts[:1] * 3)
         torch.testing.assert_close(repeated, reference[:1].expand(3, -1), rtol=1e-5, atol=1e-5)
+
+
+def test_hold_frames_are_left_out_of_the_loss(trained):
+    """lerobot-record stores a HOLD frame at every tick nobody spoke; they carry no supervision."""
+    dataset, policy, preprocessor, _ = trained
+    batch = _batch(dataset, list(range(6)), preprocessor)
+    batch["action"][:4] = torch.from_numpy(HOLD)
+    loss, metrics = policy.forward(batch)
+    assert metrics["contrastive_batch"] == 2 and loss.item() > 0
+    batch["action"][:] = torch.from_numpy(HOLD)
+    loss, metrics = policy.forward(batch)
+    assert metrics["contrastive_batch"] == 0 and loss.item() == 0 and loss.requires_grad
+
+
+def test_a_free_form_amount_without_text_is_described_in_words():
+    """A typed "move left 7 cm" recorded by lerobot-record is no primitive and has no text column."""
+    policy = ClipRTPolicy(ClipRTConfig(clip_model="clip-rt-tiny", device="cpu", **_features()))
+    actions = np.array([[0, 0.07, 0, 0, 0, 0, 0, -1], LOOKUP_TABLE[3]], dtype=np.float32)
+    texts, motion_ids = policy.supervision_targets({"action": torch.from_numpy(actions)})
+    assert texts[0] == "move arm to the left by 7.0cm" and motion_ids.tolist()[0] == -1
+    assert phrase_to_primitive()[texts[1].lower()] == 3
+    two_axes = np.array([[0.03, 0.07, 0, 0, 0, 0, 0, -1]], dtype=np.float32)
+    with pytest.raises(ValueError, match="matches no primitive"):
+        policy.supervision_targets({"action": torch.from_numpy(two_axes)})
