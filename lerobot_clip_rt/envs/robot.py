@@ -39,6 +39,8 @@ WORKSPACE_HIGH = np.array([0.75, 0.4, 0.45])
 """The box the tool centre point may be commanded into (metres)."""
 WAYPOINT_SPACING = 0.02
 SUBSTEPS_PER_WAYPOINT = 12
+JOINT_WAYPOINT_RAD = 0.05
+"""Largest joint change between the waypoints of a joint-space move."""
 MAX_SETTLE_SUBSTEPS = 150
 HIDDEN_GROUP = 3
 """Geom group of what is not on the table; MuJoCo's renderer draws groups 0-2 by default."""
@@ -214,6 +216,17 @@ class TabletopRobot:
             executed_translation=target - position,
             reached_error=float(np.linalg.norm(reached - target)),
         )
+
+    def move_joints(self, target: np.ndarray) -> None:
+        """Drive the arm joints (radians) to ``target`` along a straight line in joint space."""
+        target = np.clip(target, self.limits[:, 0], self.limits[:, 1])
+        start = self.data.qpos[self.arm_qpos].copy()
+        steps = max(1, int(np.ceil(np.abs(target - start).max() / JOINT_WAYPOINT_RAD)))
+        for k in range(1, steps + 1):
+            self.data.ctrl[:6] = start + (target - start) * k / steps
+            for _ in range(SUBSTEPS_PER_WAYPOINT):
+                self._physics_step()
+        self.settle()
 
     def set_gripper(self, open_: bool, graspable: list[str]) -> None:
         """Open or close the fingers; closing on an object between them grasps it.

@@ -89,8 +89,24 @@ class TabletopEnv(gym.Env):
         result = self.robot.move(action[:3], action[3:6], float(action[6]))
         executed = action.copy()
         executed[:3] = result.executed_translation
-        if action[7] >= -0.5:
-            self.robot.set_gripper(bool(action[7] >= 0.5), [self.episode.target, *self._others()])
+        return self._conclude_step(action[7], result.clipped, result.reached_error, executed.astype(np.float32))
+
+    def step_joints(self, joints: np.ndarray, gripper: float) -> tuple[dict, float, bool, bool, dict]:
+        """One step in joint space, for the arm driven as a joint-position robot: arm joint targets
+        (radians) and the gripper command (-1 keep, 0 close, 1 open). Returns what ``step`` does."""
+        joints = np.asarray(joints, dtype=np.float64).reshape(-1)
+        if joints.shape != (len(self.robot.arm_qpos),) or not np.isfinite(joints).all():
+            raise ValueError(f"expected {len(self.robot.arm_qpos)} finite joint targets, got {joints}")
+        self.robot.move_joints(joints)
+        return self._conclude_step(gripper, clipped=False, reached_error=0.0)
+
+    def _conclude_step(
+        self, gripper: float, clipped: bool, reached_error: float, executed: np.ndarray | None = None
+    ) -> tuple[dict, float, bool, bool, dict]:
+        """After the arm moved: the gripper command, grasp bookkeeping, the task's step hook, and
+        the step's observation, reward, terminated, truncated and info."""
+        if gripper >= -0.5:
+            self.robot.set_gripper(bool(gripper >= 0.5), [self.episode.target, *self._others()])
         if self.robot.attached == self.episode.target:
             height = self.robot.body_pose(self.episode.target)[0][2]
             self.episode.grasped = True
@@ -99,8 +115,9 @@ class TabletopEnv(gym.Env):
             self.episode.peak_lift = max(self.episode.peak_lift, height - rest)
         self.task.after_step(self.robot, self.episode)
         self.steps += 1
-        info = self._info(clipped=result.clipped, reached_error=result.reached_error)
-        info["executed_action"] = executed.astype(np.float32)
+        info = self._info(clipped=clipped, reached_error=reached_error)
+        if executed is not None:
+            info["executed_action"] = executed
         truncated = self.steps >= self.episode_length
         return self._observation(), float(info["is_success"]), bool(info["is_success"]), truncated, info
 

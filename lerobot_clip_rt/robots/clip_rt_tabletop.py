@@ -16,8 +16,16 @@ import numpy as np
 from lerobot.robots.robot import Robot
 
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
-from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES, CAMERA, STATE_NAMES, ClipRTTabletopConfig
-from lerobot_clip_rt.vocabulary import is_hold
+from lerobot_clip_rt.robots.config_clip_rt_tabletop import (
+    ACTION_NAMES,
+    CAMERA,
+    GRIPPER_CLOSED,
+    JOINT_NAMES,
+    STATE_NAMES,
+    ClipRTTabletopConfig,
+)
+from lerobot_clip_rt.robots.delta_ticks import DeltaTicks
+from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, is_hold
 
 logger = logging.getLogger(__name__)
 
@@ -37,13 +45,12 @@ class ClipRTTabletop(Robot):
         """(instruction, solved, steps) of every finished scene."""
         self._next_seed = config.seed
         self._scene_over = False
-        self._held: dict | None = None
-        self._observed = False
+        self._ticks = DeltaTicks()
 
     @property
     def observation_features(self) -> dict:
         size = self.config.image_size
-        return {CAMERA: (size, size, 3), **dict.fromkeys(STATE_NAMES, float)}
+        return {CAMERA: (size, size, 3), **dict.fromkeys(self._state_names, float)}
 
     @property
     def cameras(self) -> dict[str, tuple[int, int, int]]:
@@ -52,7 +59,15 @@ class ClipRTTabletop(Robot):
 
     @property
     def action_features(self) -> dict:
-        return dict.fromkeys(ACTION_NAMES, float)
+        return dict.fromkeys(JOINT_NAMES if self._joints else ACTION_NAMES, float)
+
+    @property
+    def _joints(self) -> bool:
+        return self.config.control == "joints"
+
+    @property
+    def _state_names(self) -> tuple[str, ...]:
+        return JOINT_NAMES if self._joints else STATE_NAMES
 
     @property
     def is_connected(self) -> bool:
@@ -90,45 +105,59 @@ class ClipRTTabletop(Robot):
         env = self._env()
         if self._scene_over:
             self._new_scene()
-        state = env.state()
-        self._observed = True
-        return {CAMERA: env.camera_image(), **{name: float(v) for name, v in zip(STATE_NAMES, state, strict=True)}}
+        if self._joints:
+            closed = 0.0 if env.robot.gripper_open else GRIPPER_CLOSED
+            state = np.append(np.degrees(env.joints()), closed)
+        else:
+            state = env.state()
+        self._ticks.observed()
+        names = self._state_names
+        return {CAMERA: env.camera_image(), **{name: float(v) for name, v in zip(names, state, strict=True)}}
 
     def send_action(self, action: dict[str, Any]) -> dict[str, Any]:
         """Execute one 8D end-effector delta; returns the executed one (after workspace clipping).
 
-        The sim advances one step per control tick, and a tick begins with ``get_observation``:
-        LeRobot's loops observe, then act. A delta is a relative motion, so anything else sent in
-        the same tick is not executed:
-
-        * the same action object sent again (how LeRobot holds a robot still, in DAgger's pause);
-        * further commands before the next observation (DAgger's smooth handover between policy
-          and teleoperator, which interpolates absolute targets);
-        * a pose with the state's keys (lerobot-rollout returning to the start; the next scene
-          starts at home anyway).
-
-        ``HOLD`` (move nothing, what the language teleoperator sends while nobody speaks) takes no
-        sim step, so waiting for a person never uses up a scene's step budget.
+        Only one delta per control tick is executed (``DeltaTicks``); a pose with the state's keys
+        (lerobot-rollout returning to the start) is ignored as well, since the next scene starts at
+        home. ``HOLD`` (what the language teleoperator sends while nobody speaks) takes no sim step,
+        so waiting for a person never uses up a scene's step budget.
         """
         env = self._env()
-        if action is self._held or not self._observed or not action or set(action) <= set(STATE_NAMES):
+        if self._joints:
+            return self._send_joints(action)
+        if not action or set(action) <= set(STATE_NAMES) or not self._ticks.admits(action):
             return {}
         missing = [name for name in ACTION_NAMES if name not in action]
         if missing:
             raise KeyError(f"{self}: the action lacks {missing}; it needs {list(ACTION_NAMES)}")
         command = np.array([action[name] for name in ACTION_NAMES], dtype=np.float32)
-        self._held, self._observed = action, False
         if is_hold(command[None])[0]:
             return dict(zip(ACTION_NAMES, command.tolist(), strict=True))
         _, _, terminated, truncated, info = env.step(command)
         if terminated or truncated:
-            self.results.append((env.task_description, bool(terminated), env.steps))
-            solved = sum(solved for _, solved, _ in self.results)
-            logger.info("%s: scene %d %s after %d steps: %s (%d of %d solved)", self.name, len(self.results),
-                        "solved" if terminated else "not solved", env.steps, env.task_description, solved,
-                        len(self.results))  # fmt: skip
-            self._scene_over = True
+            self._end_scene(solved=bool(terminated))
         return dict(zip(ACTION_NAMES, info["executed_action"].tolist(), strict=True))
+
+    def _send_joints(self, action: dict[str, Any]) -> dict[str, Any]:
+        """Absolute joint targets (degrees) and gripper position, as a real follower arm takes them."""
+        missing = [name for name in JOINT_NAMES if name not in action]
+        if missing:
+            raise KeyError(f"{self}: the action lacks {missing}; it needs {list(JOINT_NAMES)}")
+        env = self._env()
+        close = action["gripper.pos"] >= GRIPPER_CLOSED / 2
+        command = GRIPPER_KEEP if close == (not env.robot.gripper_open) else float(not close)
+        _, _, terminated, _, _ = env.step_joints(np.radians([action[name] for name in JOINT_NAMES[:-1]]), command)
+        if terminated:
+            self._end_scene(solved=True)
+        return {name: float(action[name]) for name in JOINT_NAMES}
+
+    def _end_scene(self, solved: bool) -> None:
+        env = self._env()
+        self.results.append((env.task_description, solved, env.steps))
+        logger.info("%s: scene %d %s after %d steps: %s (%d of %d solved)", self.name, len(self.results),
+                    "solved" if solved else "not solved", env.steps, env.task_description,
+                    sum(solved for _, solved, _ in self.results), len(self.results))  # fmt: skip
+        self._scene_over = True
 
     def disconnect(self) -> None:
         if self.env is not None:

@@ -6,14 +6,20 @@ from dataclasses import dataclass
 
 from lerobot.robots.config import RobotConfig
 
+from lerobot_clip_rt.envs.scene import ARM_JOINTS
 from lerobot_clip_rt.envs.tasks import TASKS
 from lerobot_clip_rt.errors import ConfigError
 
+CONTROLS = ("ee_delta", "joints")
 CAMERA = "image"
 """The camera's key: LeRobot records it as ``observation.images.image``, the project's image key."""
 STATE_NAMES = ("x.pos", "y.pos", "z.pos", "rx.pos", "ry.pos", "rz.pos", "gripper.pos")
 """Tool position (m), rotation from home as a rotation vector (rad), gripper (1 open, 0 closed):
 the env's ``agent_pos``. The ``.pos`` suffix is what lerobot-rollout passes to a policy as state."""
+JOINT_NAMES = (*(f"{joint}.pos" for joint in ARM_JOINTS), "gripper.pos")
+"""Observation and action keys with ``--robot.control=joints``: arm joints in degrees, then the
+gripper from 0 (open) to GRIPPER_CLOSED, as LeRobot's SO-100/101 followers name and scale theirs."""
+GRIPPER_CLOSED = 100.0
 ACTION_NAMES = ("x.vel", "y.vel", "z.vel", "roll.vel", "pitch.vel", "yaw.vel", "gripper_rotation.vel", "gripper.vel")
 """The 8D end-effector delta of one step, in the lookup table's order and units (m, rad; gripper -1
 keep, 0 close, 1 open). A delta per step is a velocity in LeRobot's terms, and lerobot-rollout only
@@ -38,8 +44,14 @@ class ClipRTTabletopConfig(RobotConfig):
     seed: int = 0
     # Steps before a scene counts as failed and the next one starts; None: the task's budget.
     episode_length: int | None = None
+    # ee_delta: CLIP-RT's 8D end-effector delta per step. joints: absolute joint targets, as a
+    # real arm takes them (for `--robot.type=clip_rt_arm --robot.arm.type=clip_rt_tabletop`); a
+    # joint command is a waypoint, not a task step, so only success ends a scene.
+    control: str = "ee_delta"
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.control not in CONTROLS:
+            raise ConfigError(f"--robot.control must be one of {', '.join(CONTROLS)}, not '{self.control}'")
         if self.task not in TASKS:
             raise ConfigError(f"unknown tabletop task '{self.task}' (--robot.task); choose one of {', '.join(TASKS)}")
