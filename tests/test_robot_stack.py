@@ -17,7 +17,7 @@ from lerobot.robots import make_robot_from_config
 from lerobot.teleoperators import make_teleoperator_from_config
 
 from lerobot_clip_rt.data.translate import OfflineTranslator
-from lerobot_clip_rt.robots import ClipRTTabletopConfig
+from lerobot_clip_rt.robots import ClipRTArmConfig, ClipRTTabletopConfig
 from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES, CAMERA, STATE_NAMES
 from lerobot_clip_rt.teleoperators import ClipRTLanguageConfig
 from lerobot_clip_rt.vocabulary import HOLD
@@ -126,30 +126,39 @@ SIM_ROBOT = (
 SAID = ["move left a lot", "lower the arm a bit", "close the gripper", "tilt arm up 15 degrees", "move back 7 cm"]
 
 
-@pytest.mark.slow
-def test_record_train_rollout_and_a_dagger_correction_through_lerobots_commands(tmp_path):
+@pytest.fixture(scope="module")
+def typed_policy(tmp_path_factory) -> Path:
+    """Two episodes typed into lerobot-record on the sim robot, and a CLIP-RT trained on them."""
+    work = tmp_path_factory.mktemp("typed")
     record = _lerobot("lerobot-record", *SIM_ROBOT, "--teleop.type=clip_rt_language",
-                      "--dataset.repo_id=local/typed", f"--dataset.root={tmp_path / 'typed'}",
+                      "--dataset.repo_id=local/typed", f"--dataset.root={work / 'typed'}",
                       "--dataset.num_episodes=2", f"--dataset.single_task={INSTRUCTION}", "--dataset.fps=5",
                       "--dataset.episode_time_s=3", "--dataset.reset_time_s=0", "--dataset.video=false",
-                      "--dataset.push_to_hub=false", stdin="", cwd=tmp_path)  # fmt: skip
+                      "--dataset.push_to_hub=false", stdin="", cwd=work)  # fmt: skip
     _finish(record, "\n".join(SAID) + "\n")
-    frames = _frames(tmp_path / "typed")
+    _finish(_lerobot("lerobot-train", "--policy.type=clip_rt", "--policy.clip_model=clip-rt-tiny",
+                     "--policy.device=cpu", "--policy.push_to_hub=false", "--dataset.repo_id=local/typed",
+                     f"--dataset.root={work / 'typed'}", "--dataset.video_backend=pyav", "--steps=3",
+                     "--batch_size=4", "--num_workers=0", "--save_freq=3", f"--output_dir={work / 'train'}",
+                     "--wandb.enable=false", cwd=work))  # fmt: skip
+    return work / "train" / "checkpoints" / "last" / "pretrained_model"
+
+
+@pytest.mark.slow
+def test_lerobot_record_stores_the_typed_actions(typed_policy):
+    frames = _frames(typed_policy.parents[3] / "typed")
     assert frames["episode_index"].nunique() == 2 and set(frames["task_index"]) == {0}
     actions = np.stack(frames["action"].to_numpy())
     moving = actions[~np.all(actions == HOLD, axis=1)]
     translator = OfflineTranslator()
     np.testing.assert_allclose(moving, [translator.translate(text).action for text in SAID], atol=1e-6)
 
-    _finish(_lerobot("lerobot-train", "--policy.type=clip_rt", "--policy.clip_model=clip-rt-tiny",
-                     "--policy.device=cpu", "--policy.push_to_hub=false", "--dataset.repo_id=local/typed",
-                     f"--dataset.root={tmp_path / 'typed'}", "--dataset.video_backend=pyav", "--steps=3",
-                     "--batch_size=4", "--num_workers=0", "--save_freq=3", f"--output_dir={tmp_path / 'train'}",
-                     "--wandb.enable=false", cwd=tmp_path))  # fmt: skip
-    policy = tmp_path / "train" / "checkpoints" / "last" / "pretrained_model"
 
-    rollout = _finish(_lerobot("lerobot-rollout", "--strategy.type=base", f"--policy.path={policy}", *SIM_ROBOT,
-                               f"--task={INSTRUCTION}", "--duration=3", "--fps=5", cwd=tmp_path))  # fmt: skip
+@pytest.mark.slow
+def test_lerobot_rollout_runs_clip_rt_and_records_a_dagger_correction(typed_policy, tmp_path):
+    base = _lerobot("lerobot-rollout", "--strategy.type=base", f"--policy.path={typed_policy}", *SIM_ROBOT,
+                    f"--task={INSTRUCTION}", "--duration=3", "--fps=5", cwd=tmp_path)  # fmt: skip
+    rollout = _finish(base)
     assert "Rollout finished" in rollout and "new scene" in rollout
 
     # DAgger: LeRobot's keys (space pauses, tab starts and ends a correction) on its terminal, the
@@ -157,7 +166,8 @@ def test_record_train_rollout_and_a_dagger_correction_through_lerobots_commands(
     keys, terminal = pty.openpty()
     say = tmp_path / "say"
     dagger = _lerobot("lerobot-rollout", "--strategy.type=dagger", "--strategy.num_episodes=1",
-                      f"--policy.path={policy}", *SIM_ROBOT, "--teleop.type=clip_rt_language",
+                      "--strategy.smooth_handover=false",
+                      f"--policy.path={typed_policy}", *SIM_ROBOT, "--teleop.type=clip_rt_language",
                       f"--teleop.input={say}", "--dataset.repo_id=local/rollout_corrected",
                       f"--dataset.root={tmp_path / 'corrected'}", f"--dataset.single_task={INSTRUCTION}",
                       "--dataset.video=false", "--dataset.push_to_hub=false", "--fps=5", "--duration=300",
@@ -178,9 +188,108 @@ def test_record_train_rollout_and_a_dagger_correction_through_lerobots_commands(
     wait_for("paused -> correcting")
     with open(say, "w") as pipe:
         pipe.write("move left a lot\n")
-    wait_for("'move left a lot'")
+    wait_for("'move left a lot' ->")
     os.write(keys, b"\t")
     assert dagger.wait(timeout=300) == 0, "".join(lines)[-4000:]
     corrected = _frames(tmp_path / "corrected")
     assert corrected["intervention"].all()
-    assert any(np.allclose(a, [0, 0.2, 0, 0, 0, 0, 0, -1]) for a in corrected["action"])
+    assert any(np.allclose(a, [0, 0.2, 0, 0, 0, 0, 0, -1]) for a in corrected["action"]), (
+        corrected["action"].tolist(),
+        "".join(line for line in lines if "slower" not in line)[-3000:],
+    )
+
+
+# ------------------------------------------------------------------------ real arms (clip_rt_arm)
+
+
+def test_the_urdf_of_the_sim_arm_has_its_forward_kinematics(tmp_path):
+    import mujoco
+    from lerobot.model.kinematics import RobotKinematics
+
+    from lerobot_clip_rt.envs.robot import TabletopRobot
+    from lerobot_clip_rt.envs.scene import ARM_JOINTS
+    from lerobot_clip_rt.robots.arm_urdf import TCP_FRAME, write_arm_urdf
+
+    kinematics = RobotKinematics(str(write_arm_urdf(tmp_path / "arm.urdf")), TCP_FRAME, list(ARM_JOINTS))
+    sim = TabletopRobot(32, 32)
+    try:
+        for joints in np.random.default_rng(0).uniform(-2.5, 2.5, (5, len(ARM_JOINTS))):
+            sim.data.qpos[sim.arm_qpos] = joints
+            mujoco.mj_forward(sim.model, sim.data)
+            position, rotation = sim.tcp_pose()
+            pose = kinematics.forward_kinematics(np.degrees(joints))
+            np.testing.assert_allclose(pose[:3, 3], position, atol=1e-8)
+            np.testing.assert_allclose(pose[:3, :3], rotation, atol=1e-8)
+    finally:
+        sim.close()
+
+
+def _sim_as_joint_arm(tmp_path: Path) -> ClipRTArmConfig:
+    """The sim arm as a joint-position robot behind clip_rt_arm: the real-arm path, testable here."""
+    from lerobot_clip_rt.envs.scene import ARM_JOINTS
+    from lerobot_clip_rt.robots.arm_urdf import TCP_FRAME, write_arm_urdf
+
+    arm = ClipRTTabletopConfig(control="joints", image_size=32, calibration_dir=tmp_path)
+    return ClipRTArmConfig(arm=arm, urdf=write_arm_urdf(tmp_path / "arm.urdf"), target_frame=TCP_FRAME,
+                           motor_names=[*ARM_JOINTS, "gripper"], workspace_min=[0.2, -0.4, 0.015],
+                           workspace_max=[0.75, 0.4, 0.45], orientation_weight=1.0, waypoint_fps=1000,
+                           calibration_dir=tmp_path)  # fmt: skip
+
+
+ARM_PRIMITIVES = (
+    "move left 5 cm",
+    "lower the arm 10 cm",
+    "tilt arm up 45 degrees",
+    "rotate the gripper 45 degrees clockwise",
+    "roll arm 15 degrees clockwise",
+    "close the gripper",
+)
+
+
+def test_a_joint_arm_executes_primitives_as_the_sim_does(tmp_path):
+    """LeRobot's EE steps and placo on the arm's URDF land where the sim's own delta control does."""
+    from scipy.spatial.transform import Rotation
+
+    from lerobot_clip_rt.envs.tabletop import TabletopEnv
+
+    arm = make_robot_from_config(_sim_as_joint_arm(tmp_path))
+    reference = TabletopEnv("point", 32, 32)
+    arm.connect()
+    try:
+        reference.reset(seed=0)
+        assert set(arm.observation_features) == {CAMERA, *STATE_NAMES}
+        translator = OfflineTranslator()
+        for text in ARM_PRIMITIVES:
+            observation = arm.get_observation()
+            action = translator.translate(text).action
+            arm.send_action(_action(action))
+            reference.step(action)
+            position, rotation = arm.arm.env.robot.tcp_pose()
+            expected_position, expected_rotation = reference.robot.tcp_pose()
+            assert np.abs(position - expected_position).max() < 4e-3, text
+            assert Rotation.from_matrix(rotation @ expected_rotation.T).magnitude() < np.radians(1), text
+        assert not arm.arm.env.robot.gripper_open
+        assert arm.get_observation()["gripper.pos"] == 0.0
+        np.testing.assert_allclose([observation[n] for n in STATE_NAMES[:3]], expected_position, atol=4e-3)
+    finally:
+        arm.disconnect()
+        reference.close()
+
+
+@pytest.mark.slow
+def test_lerobot_rollout_drives_a_joint_arm_through_clip_rt_arm(typed_policy, tmp_path):
+    config = _sim_as_joint_arm(tmp_path)
+
+    def listed(values: list) -> str:
+        return "[" + ",".join(str(v) for v in values) + "]"
+
+    rollout = _finish(_lerobot(
+        "lerobot-rollout", "--strategy.type=base", f"--policy.path={typed_policy}", "--play_sounds=false",
+        "--robot.type=clip_rt_arm", "--robot.arm.type=clip_rt_tabletop", "--robot.arm.control=joints",
+        "--robot.arm.image_size=32", f"--robot.arm.instruction={INSTRUCTION}", f"--robot.urdf={config.urdf}",
+        f"--robot.target_frame={config.target_frame}", f"--robot.motor_names={listed(config.motor_names)}",
+        f"--robot.workspace_min={listed(config.workspace_min)}",
+        f"--robot.workspace_max={listed(config.workspace_max)}",
+        "--robot.orientation_weight=1", f"--task={INSTRUCTION}", "--duration=3", "--fps=5", cwd=tmp_path,
+    ))  # fmt: skip
+    assert "Rollout finished" in rollout and "new scene" in rollout

@@ -8,7 +8,9 @@ Importing registers the configs only; LeRobot's ``make_robot_from_config`` finds
 (``ClipRTTabletop``, ``ClipRTArm``) in the sibling module of its config when it makes one.
 """
 
-from lerobot_clip_rt.robots.config_clip_rt_arm import ClipRTArmConfig
+from lerobot_clip_rt.robots.config_clip_rt_arm import ClipRTArmConfig, register_joint_arms
 from lerobot_clip_rt.robots.config_clip_rt_tabletop import ClipRTTabletopConfig
+
+register_joint_arms()
 
 __all__ = ["ClipRTArmConfig", "ClipRTTabletopConfig"]
