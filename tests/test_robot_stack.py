@@ -126,6 +126,16 @@ SIM_ROBOT = (
 SAID = ["move left a lot", "lower the arm a bit", "close the gripper", "tilt arm up 15 degrees", "move back 7 cm"]
 
 
+@pytest.mark.slow
+def test_lerobot_teleoperate_moves_the_sim_robot_as_typed(tmp_path):
+    teleoperate = _lerobot("lerobot-teleoperate", "--robot.type=clip_rt_tabletop", "--robot.image_size=32",
+                           "--teleop.type=clip_rt_language", "--fps=5", "--teleop_time_s=3",
+                           stdin="", cwd=tmp_path)  # fmt: skip
+    output = _finish(teleoperate, "move left a lot\nfly to the moon\nclose the gripper\n")
+    assert "'move left a lot' -> move arm to the left by 20cm" in output
+    assert "not executed: 'fly to the moon'" in output and "'close the gripper' -> close the gripper" in output
+
+
 @pytest.fixture(scope="module")
 def typed_policy(tmp_path_factory) -> Path:
     """Two episodes typed into lerobot-record on the sim robot, and a CLIP-RT trained on them."""
