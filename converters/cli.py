@@ -13,13 +13,14 @@ CONVERTERS = {
     "teleop": ("teleop", "TeleopConvertConfig", "language-teleop, STA and rollout episodes (raw/task_<i>/episode_<j>)"),
     "oxe": ("oxe", "OxeConvertConfig", "Open X-Embodiment datasets in RLDS / TFDS format"),
     "libero": ("libero", "LiberoConvertConfig", "LIBERO demonstrations (*_demo.hdf5)"),
+    "transcript": ("transcript", "TranscriptConvertConfig", "a lerobot-record dataset and its language transcript"),
 }
 USAGE = "usage: clip-rt-convert {" + ",".join(CONVERTERS) + "} [--help] [--option=value ...]"
 
 
 def _help() -> str:
     lines = [USAGE, "", "Convert robot data into a LeRobotDataset (v3) with CLIP-RT's supervision columns.", ""]
-    lines += [f"  {name:<8s} {what}" for name, (_, _, what) in CONVERTERS.items()]
+    lines += [f"  {name:<10s} {what}" for name, (_, _, what) in CONVERTERS.items()]
     lines += ["", "clip-rt-convert <source> --help lists a converter's options."]
     return "\n".join(lines)
 

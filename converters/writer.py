@@ -81,9 +81,7 @@ class DatasetWriter:
         self.output = Path(output)
         if self.output.exists() and not overwrite:
             raise FileExistsError(f"{self.output} already exists (pass --overwrite=true to replace it)")
-        self.staging = self.output.parent / f".{self.output.name}.partial"
-        shutil.rmtree(self.staging, ignore_errors=True)
-        self.output.parent.mkdir(parents=True, exist_ok=True)
+        self.staging = staging_folder(self.output)
         self.repo_id = repo_id
         self.allow_empty = allow_empty
         self.vocabulary = vocabulary
@@ -126,12 +124,25 @@ class DatasetWriter:
                 return
             raise ValueError("nothing to write: no episode was converted")
         self.dataset.finalize()
-        if self.vocabulary is not None:
-            self.vocabulary.to_json(self.staging / "meta" / VOCABULARY_FILE)
-        if self.output.exists():
-            shutil.rmtree(self.output)
-        shutil.move(self.staging, self.output)
+        publish_staged(self.staging, self.output, self.vocabulary)
         logging.info("wrote %d episodes, %d frames to %s", self.episodes, self.frames, self.output)
+
+
+def staging_folder(output: Path) -> Path:
+    """Where a dataset for ``output`` is written until it is complete (emptied first)."""
+    staging = output.parent / f".{output.name}.partial"
+    shutil.rmtree(staging, ignore_errors=True)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    return staging
+
+
+def publish_staged(staging: Path, output: Path, vocabulary: MotionVocabulary | None) -> None:
+    """Move a complete dataset from ``staging`` to ``output``, with the vocabulary its motion ids index."""
+    if vocabulary is not None:
+        vocabulary.to_json(staging / "meta" / VOCABULARY_FILE)
+    if output.exists():
+        shutil.rmtree(output)
+    shutil.move(staging, output)
 
 
 def push_to_hub(root: Path, repo_id: str, private: bool = False) -> None:

@@ -19,8 +19,9 @@ from lerobot.teleoperators import make_teleoperator_from_config
 from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.robots import ClipRTArmConfig, ClipRTTabletopConfig
 from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES, CAMERA, STATE_NAMES
+from lerobot_clip_rt.supervision import SupervisionTable
 from lerobot_clip_rt.teleoperators import ClipRTLanguageConfig
-from lerobot_clip_rt.vocabulary import HOLD
+from lerobot_clip_rt.vocabulary import HOLD, MotionVocabulary
 
 BIN = Path(sys.executable).parent
 INSTRUCTION = "point at the red cup"
@@ -141,7 +142,8 @@ def typed_policy(tmp_path_factory) -> Path:
     """Two episodes typed into lerobot-record on the sim robot, and a CLIP-RT trained on them."""
     work = tmp_path_factory.mktemp("typed")
     record = _lerobot("lerobot-record", *SIM_ROBOT, "--teleop.type=clip_rt_language",
-                      "--dataset.repo_id=local/typed", f"--dataset.root={work / 'typed'}",
+                      f"--teleop.transcript={work / 'said.jsonl'}", "--dataset.repo_id=local/typed",
+                      f"--dataset.root={work / 'typed'}",
                       "--dataset.num_episodes=2", f"--dataset.single_task={INSTRUCTION}", "--dataset.fps=5",
                       "--dataset.episode_time_s=3", "--dataset.reset_time_s=0", "--dataset.video=false",
                       "--dataset.push_to_hub=false", stdin="", cwd=work)  # fmt: skip
@@ -162,6 +164,17 @@ def test_lerobot_record_stores_the_typed_actions(typed_policy):
     moving = actions[~np.all(actions == HOLD, axis=1)]
     translator = OfflineTranslator()
     np.testing.assert_allclose(moving, [translator.translate(text).action for text in SAID], atol=1e-6)
+
+    # The documented post-step: the typed words become the dataset's supervision column.
+    work = typed_policy.parents[3]
+    transcript = _lerobot("clip-rt-convert", "transcript", f"--dataset={work / 'typed'}",
+                          f"--transcript={work / 'said.jsonl'}", f"--output={work / 'worded'}", cwd=work)  # fmt: skip
+    convert = _finish(transcript)
+    assert "spoken=5" in convert
+    table = SupervisionTable.from_dataset_root(work / "worded")
+    spoken = table.texts[table.texts != ""]
+    assert list(spoken) == SAID and table.vocabulary is not None
+    assert list(table.motion_ids[table.texts != ""][:3]) == list(MotionVocabulary.default().match_actions(moving[:3]))
 
 
 @pytest.mark.slow

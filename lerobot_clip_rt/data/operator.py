@@ -21,12 +21,10 @@ from lerobot_clip_rt.data.session import run_episode
 from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.envs.scene import (
     BIN_LID_HALF,
-    CABINET_HANDLE,
     DIE_HALF,
     LID_HALF,
     SCOOP_TRAY_CENTRE,
     SCOOP_TRAY_HALF,
-    STAMP_HALF,
     TISSUE_HALF,
 )
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
@@ -72,6 +70,11 @@ def _position(env: TabletopEnv, body: str) -> np.ndarray:
     return env.robot.body_pose(body)[0]
 
 
+def _tcp_above_bottom(env: TabletopEnv, held: str) -> float:
+    """How far the tool centre is above the bottom (the face, for a stamp or an eraser) of ``held``."""
+    return env.robot.tcp_pose()[0][2] - _position(env, held)[2] + REST_HEIGHT[KIND_OF[held]]
+
+
 def _top(env: TabletopEnv, body: str) -> float:
     return float(_position(env, body)[2] + REST_HEIGHT[KIND_OF[body]])
 
@@ -104,9 +107,8 @@ def _put_down_on(env: TabletopEnv, where: str, held: str, on_top: bool = True) -
     yield _above(env, where, SAFE_HEIGHT)
 
     def just_above() -> np.ndarray:
-        tip_to_bottom = env.robot.tcp_pose()[0][2] - _position(env, held)[2] + REST_HEIGHT[KIND_OF[held]]
         surface = _top(env, where) if on_top else 0.0
-        return np.array([*_position(env, where)[:2], surface + tip_to_bottom + 0.008])
+        return np.array([*_position(env, where)[:2], surface + _tcp_above_bottom(env, held) + 0.008])
 
     yield Reach(just_above)
     yield Gripper(open=True)
@@ -223,8 +225,8 @@ def _stamp(env: TabletopEnv) -> Iterator[Reach | Gripper]:
 
     def pressed() -> np.ndarray:
         spot = _stamp_spot(env)
-        tip_to_face = env.robot.tcp_pose()[0][2] - _position(env, "stamp")[2] + STAMP_HALF[2]
-        return np.array([*spot, env.task.surface_height(env.robot, env.episode, spot) + tip_to_face - 0.002])
+        surface = env.task.surface_height(env.robot, env.episode, spot)
+        return np.array([*spot, surface + _tcp_above_bottom(env, "stamp") - 0.002])
 
     yield Reach(pressed)
     yield _lift(env)
@@ -259,17 +261,12 @@ def _open_door(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
     """Tilt the arm up to face the door, come to the handle from the front, grasp it and pull it to
     where the handle is with the door 55 degrees open."""
     task = env.task
-
-    def handle_at(angle: float) -> np.ndarray:
-        hinge, cabinet = env.robot.body_pose("cabinet_door")[0], env.robot.body_pose("cabinet")[1]
-        return hinge + cabinet @ Rotation.from_euler("z", -angle).apply(CABINET_HANDLE)
-
     yield Gripper(open=True)
     yield Turn(lambda: -np.pi / 2 - _pitch(env), dim=PITCH_DIM)
     yield Reach(lambda: task.handle(env.robot) - np.array([0.08, 0, 0]))
     yield Reach(lambda: task.handle(env.robot))
     yield Gripper(open=False)
-    yield Reach(lambda: handle_at(np.radians(55)))
+    yield Reach(lambda: task.handle(env.robot, door_angle=np.radians(55)))
 
 
 def _draw_line(env: TabletopEnv) -> Iterator[Reach | Gripper]:
@@ -301,8 +298,7 @@ def _erase(env: TabletopEnv) -> Iterator[Reach | Gripper]:
         return np.array([(dots[:, 0].min() + dots[:, 0].max()) / 2, y])
 
     def on_board(xy: np.ndarray) -> np.ndarray:
-        tip_to_face = env.robot.tcp_pose()[0][2] - _position(env, "eraser")[2] + REST_HEIGHT["eraser"]
-        return np.array([*xy, _top(env, "whiteboard") + tip_to_face - 0.002])
+        return np.array([*xy, _top(env, "whiteboard") + _tcp_above_bottom(env, "eraser") - 0.002])
 
     yield Reach(lambda: np.array([*end_of_doodle(first=True), SAFE_HEIGHT]))
     yield Reach(lambda: on_board(end_of_doodle(first=True)))

@@ -258,10 +258,8 @@ class TabletopRobot:
     def _grasp_handle(self) -> None:
         """Hold a door handle that lies between the fingers: the door stops colliding (as a grasped
         object does) and turns on its hinge to follow the hand (``_physics_step``)."""
-        position, rotation = self.tcp_pose()
         for handle, joint in HINGED_HANDLES.items():
-            local = rotation.T @ (self.data.geom_xpos[self.model.geom(handle).id] - position)
-            if abs(local[0]) < FINGER_OPEN + 0.01 and abs(local[1]) < 0.03 and -0.07 < local[2] < 0.03:
+            if self._between_fingers(self.data.geom_xpos[self.model.geom(handle).id]):
                 self.held_handle = handle
                 self._door_collisions(joint, enabled=False)
                 self.data.ctrl[6:] = float(self.model.geom(handle).size[0])
@@ -273,8 +271,7 @@ class TabletopRobot:
         self.held_handle = None
 
     def _door_collisions(self, joint: str, enabled: bool) -> None:
-        geoms = np.flatnonzero(self.model.geom_bodyid == self.model.joint(joint).bodyid[0])
-        self.model.geom_contype[geoms] = self.model.geom_conaffinity[geoms] = int(enabled)
+        self._set_geom_collisions(np.flatnonzero(self.model.geom_bodyid == self.model.joint(joint).bodyid[0]), enabled)
 
     def _turn_door_to_hand(self) -> None:
         """Set the held handle's door to the hinge angle that brings the handle nearest the tool."""
@@ -339,18 +336,25 @@ class TabletopRobot:
         self.data.qvel[self.model.joint(joint).dofadr[0]] = 0.0
 
     def _set_collisions(self, body: str, enabled: bool) -> None:
-        geoms = self._geoms_of(body)
+        self._set_geom_collisions(self._geoms_of(body), enabled)
+
+    def _set_geom_collisions(self, geoms: np.ndarray, enabled: bool) -> None:
         self.model.geom_contype[geoms] = self.model.geom_conaffinity[geoms] = int(enabled)
+
+    def _between_fingers(self, point: np.ndarray) -> bool:
+        """Whether ``point`` lies between the finger pads: across the opening (tool x), within the
+        pad width (y) and the pad height (z)."""
+        position, rotation = self.tcp_pose()
+        local = rotation.T @ (point - position)
+        return abs(local[0]) < FINGER_OPEN + 0.01 and abs(local[1]) < 0.03 and -0.07 < local[2] < 0.03
 
     def _object_between_fingers(self, names: list[str]) -> str | None:
         position, rotation = self.tcp_pose()
         best, best_distance = None, np.inf
         for name in names:
-            local = rotation.T @ (self.body_pose(name)[0] - position)
-            # Between the finger pads: across the opening (x), the pad width (y) and pad height (z).
-            between = abs(local[0]) < FINGER_OPEN + 0.01 and abs(local[1]) < 0.03 and -0.07 < local[2] < 0.03
-            if between and self._fingers_close_on(name, rotation[:, 0]):
-                distance = np.linalg.norm(local)
+            centre = self.body_pose(name)[0]
+            if self._between_fingers(centre) and self._fingers_close_on(name, rotation[:, 0]):
+                distance = np.linalg.norm(centre - position)
                 if distance < best_distance:
                     best, best_distance = name, distance
         return best

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from lerobot_clip_rt.envs.scene import (
     BEAR_RADIUS,
@@ -806,9 +807,11 @@ class OpenCabinetTask(Task):
     def instruction(self, episode: Episode | None) -> str:
         return "open the cabinet"
 
-    def handle(self, robot: TabletopRobot) -> np.ndarray:
-        """The handle's centre in the world."""
+    def handle(self, robot: TabletopRobot, door_angle: float | None = None) -> np.ndarray:
+        """The handle's centre in the world, with the door as it is or opened ``door_angle`` radians."""
         hinge, rotation = robot.body_pose("cabinet_door")
+        if door_angle is not None:
+            rotation = robot.body_pose("cabinet")[1] @ Rotation.from_euler("z", -door_angle).as_matrix()
         return hinge + rotation @ np.array(CABINET_HANDLE)
 
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:

@@ -8,6 +8,7 @@ far more slowly than the loop runs. Refused lines are reported and never execute
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import queue
@@ -42,6 +43,7 @@ class ClipRTLanguage(Teleoperator):
         self.translator = make_translator(config.translator, config.llm)
         self._lines: queue.Queue[str | None] = queue.Queue()
         self._stream: IO[str] | None = None
+        self._transcript: IO[str] | None = None
         self._closed_reported = False
         self._stop = threading.Event()
         self._reader: threading.Thread | None = None
@@ -66,6 +68,9 @@ class ClipRTLanguage(Teleoperator):
         if self._stream is not None:
             raise RuntimeError(f"{self} is already connected")
         self._stream = sys.stdin if self.config.input == STDIN else _open_commands(Path(self.config.input))
+        if self.config.transcript is not None:
+            self.config.transcript.parent.mkdir(parents=True, exist_ok=True)
+            self._transcript = self.config.transcript.open("a", encoding="utf-8")
         self._stop.clear()
         self._reader = threading.Thread(target=self._read, args=(self._stream.fileno(),), daemon=True)
         self._reader.start()
@@ -109,6 +114,9 @@ class ClipRTLanguage(Teleoperator):
                 logger.warning("%s: not executed: %s", self.name, err)
                 continue
             logger.info("%s: '%s' -> %s", self.name, text, supervision_for(translation.action))
+            if self._transcript is not None:
+                self._transcript.write(json.dumps({"text": text, "action": translation.action.tolist()}) + "\n")
+                self._transcript.flush()
             return _action(translation.action)
 
     def send_feedback(self, feedback: dict[str, Any]) -> None:
@@ -121,7 +129,9 @@ class ClipRTLanguage(Teleoperator):
         self._reader.join(timeout=2 * POLL_S)
         if self._stream is not sys.stdin:
             self._stream.close()
-        self._stream = None
+        if self._transcript is not None:
+            self._transcript.close()
+        self._stream = self._transcript = None
 
     def _read(self, fd: int) -> None:
         """Queue whole lines from ``fd`` until its end or ``disconnect``; unbuffered, so lines that

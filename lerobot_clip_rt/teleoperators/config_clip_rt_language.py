@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from lerobot.teleoperators.config import TeleoperatorConfig
 
@@ -22,6 +23,10 @@ class ClipRTLanguageConfig(TeleoperatorConfig):
     # named pipe (created when missing), so a person can type into it from a second terminal
     # (`cat > PATH`) while LeRobot's own key controls read the first.
     input: str = STDIN
+    # A JSON-lines file every executed line is appended to (its text and action): lerobot-record
+    # stores numbers and images only, and `clip-rt-convert transcript` adds these words to the
+    # recorded dataset as its per-frame supervision.
+    transcript: Path | None = None
     # offline (the grammar, no network) or llm (an OpenAI-compatible endpoint, --teleop.llm.*).
     translator: str = "offline"
     llm: LLMConfig = field(default_factory=LLMConfig)
