@@ -102,12 +102,9 @@ class ClipRTArm(Robot):
 
         Only one delta per control tick is executed (``DeltaTicks``); a HOLD moves nothing.
         """
-        if not action or set(action) <= set(STATE_NAMES) or not self._ticks.admits(action):
+        delta = self._ticks.command(action, self)
+        if delta is None:
             return {}
-        missing = [name for name in ACTION_NAMES if name not in action]
-        if missing:
-            raise KeyError(f"{self}: the action lacks {missing}; it needs {list(ACTION_NAMES)}")
-        delta = np.array([action[name] for name in ACTION_NAMES], dtype=np.float64)
         if is_hold(delta[None])[0]:
             return dict(zip(ACTION_NAMES, delta.tolist(), strict=True))
         turn = np.linalg.norm(delta[3:6]) + abs(delta[6])

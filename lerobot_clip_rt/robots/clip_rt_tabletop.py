@@ -125,12 +125,9 @@ class ClipRTTabletop(Robot):
         env = self._env()
         if self._joints:
             return self._send_joints(action)
-        if not action or set(action) <= set(STATE_NAMES) or not self._ticks.admits(action):
+        command = self._ticks.command(action, self)
+        if command is None:
             return {}
-        missing = [name for name in ACTION_NAMES if name not in action]
-        if missing:
-            raise KeyError(f"{self}: the action lacks {missing}; it needs {list(ACTION_NAMES)}")
-        command = np.array([action[name] for name in ACTION_NAMES], dtype=np.float32)
         if is_hold(command[None])[0]:
             return dict(zip(ACTION_NAMES, command.tolist(), strict=True))
         _, _, terminated, truncated, info = env.step(command)
