@@ -51,7 +51,7 @@ import lerobot_policy_clip_rt  # noqa: F401  (registers the policies, their proc
 from lerobot_clip_rt.data.episodes import DONE, EpisodeWriter, claim_task_folder, next_free_episode
 from lerobot_clip_rt.data.operator import ScriptedOperator
 from lerobot_clip_rt.data.session import step_and_record
-from lerobot_clip_rt.data.translate import LLMTranslator, OfflineTranslator, TranslationError
+from lerobot_clip_rt.data.translate import TRANSLATORS, OfflineTranslator, TranslationError, make_translator
 from lerobot_clip_rt.envs.configuration_tabletop import ClipRTTabletopEnv
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.errors import ConfigError, parse_config
@@ -230,8 +230,8 @@ class RolloutConfig:
     def __post_init__(self) -> None:
         if self.corrector not in ("none", "human", "scripted"):
             raise ConfigError("--corrector must be none, human or scripted")
-        if self.translator not in ("offline", "llm"):
-            raise ConfigError("--translator must be offline or llm")
+        if self.translator not in TRANSLATORS:
+            raise ConfigError(f"--translator must be one of {', '.join(TRANSLATORS)}")
         if self.record not in RECORD_CHOICES:
             raise ConfigError(f"--record must be one of {', '.join(RECORD_CHOICES)}, got '{self.record}'")
         if self.budgets and self.corrector == "none":
@@ -275,7 +275,7 @@ class Rollout:
         self.env = self.single_env.unwrapped
         if (config.corrector == "scripted" or config.record_to) and not isinstance(self.env, TabletopEnv):
             raise ValueError("--corrector=scripted and --record_to need --env.type=clip_rt_tabletop")
-        self.translator = LLMTranslator(config.llm) if config.translator == "llm" else OfflineTranslator()
+        self.translator = make_translator(config.translator, config.llm)
         self.guide = LLMGuide(config.guidance, self.policy.vocabulary.texts) if config.guidance.enable else None
 
     def _batch(self, observation: dict) -> tuple[dict, np.ndarray]:
