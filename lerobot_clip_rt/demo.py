@@ -51,6 +51,9 @@ METHODS = ("clip_rt", "passive", "action", "zero")
 EVAL_SEED = 1_000_000
 """Evaluation episodes use seeds from EVAL_SEED + seed: scripted teleop draws its scenes from
 seeds below 100,000 x (seed + 1), so no evaluated scene was ever a training scene."""
+EVAL_VIDEO_SIZE = 128
+"""Frame size of the videos lerobot-eval records of its first ten episodes: a 128 px frame renders
+in about half the time of the env's default 256 px."""
 
 
 @dataclass
@@ -207,18 +210,20 @@ def run_demo(config: DemoConfig) -> dict:
         for task in config.tasks:
             checkpoints[f"single_{task}"] = train(f"single_{task}", dataset(f"single_{task}", [teleop, sta], [task]))
 
-    # Every evaluation is a single-threaded rollout: run config.workers of them at once.
+    # Every evaluation is a single-threaded rollout: run config.workers of them at once. The
+    # random baseline runs in this process's threads, so it goes last: two of its jobs at once
+    # would share one interpreter, while each lerobot-eval is a process of its own.
     jobs: dict[tuple[str, str], Callable[[], float]] = {}
-    for task in config.tasks:
-        jobs["random", task] = lambda task=task: _random_baseline(stages, task, config)
     for name, checkpoint in checkpoints.items():
         method, tasks = (("clip_rt_single", [name.removeprefix("single_")]) if name.startswith("single_")
                          else (name, config.tasks))  # fmt: skip
         for task in tasks:
             jobs[method, task] = lambda n=name, c=checkpoint, t=task: _evaluate(stages, n, c, t, config)
+    for task in config.tasks:
+        jobs["random", task] = lambda task=task: _random_baseline(stages, task, config)
     with ThreadPoolExecutor(config.workers) as pool:
         futures = {key: pool.submit(job) for key, job in jobs.items()}
-        results: dict[str, dict[str, float]] = {}
+        results: dict[str, dict[str, float]] = {"random": {}}  # the table's first row
         for (method, task), future in futures.items():
             results.setdefault(method, {})[task] = future.result()
 
@@ -293,6 +298,7 @@ def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, con
         command = [
             _bin("lerobot-eval"), *policy, "--policy.device=cpu", "--env.type=clip_rt_tabletop", f"--env.task={task}",
             f"--env.observation_width={config.image_size}", f"--env.observation_height={config.image_size}",
+            f"--env.visualization_width={EVAL_VIDEO_SIZE}", f"--env.visualization_height={EVAL_VIDEO_SIZE}",
             *([f"--env.distractors={config.distractors}"] if config.distractors is not None else []),
             f"--eval.n_episodes={config.eval_episodes}", "--eval.batch_size=1", f"--seed={EVAL_SEED + config.seed}",
             f"--output_dir={folder / 'run'}",

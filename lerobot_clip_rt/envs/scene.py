@@ -277,6 +277,10 @@ def _finger(name: str, side: int) -> str:
     )
 
 
+SHADOW_MAP_SIZE = 1024
+"""The largest shadow map a camera image gets (see ``TabletopRobot.camera_image``)."""
+
+
 def scene_xml(width: int, height: int, objects: bool = True) -> str:
     """The MJCF of the table, arm, gripper, object pool and the fixed camera (``objects=False``:
     without the pool, the model that inverse kinematics runs on).
@@ -285,14 +289,11 @@ def scene_xml(width: int, height: int, objects: bool = True) -> str:
     at the tiny backbone's 64 px, closing the gripper then changes 39-45 pixels instead of 13-22
     from the paper's left-behind viewpoint, where the arm also covers the gripper near objects.
     """
-    # A shadow map of about four texels per image pixel: shadows look as they do at 1024 (0.2 grey
-    # levels apart on average at 96 px), and a 96 px frame renders in 13 ms instead of 21 on Mesa's CPU GL.
-    shadow_size = min(1024, 1 << (4 * max(width, height) - 1).bit_length())
     return f"""
 <mujoco model="clip_rt_tabletop">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" gravity="0 0 -9.81" integrator="implicitfast"/>
-  <visual><global offwidth="{width}" offheight="{height}"/><quality shadowsize="{shadow_size}"/></visual>
+  <visual><global offwidth="{width}" offheight="{height}"/><quality shadowsize="{SHADOW_MAP_SIZE}"/></visual>
   <default>
     <joint damping="60" armature="0.05"/>
     <position kp="1500" forcerange="-400 400"/>
