@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
-
-import math
 
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
