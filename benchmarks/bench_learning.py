@@ -64,11 +64,11 @@ class Classifier(nn.Module):
         super().__init__()
         self.visual = copy.deepcopy(policy.backbone.clip.visual)
         self.head = nn.Linear(policy.backbone.embed_dim, NUM_PRIMITIVES)
-        self.crop = policy.train_crop
+        self.crop = policy._train_crop
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         if self.training:
-            images = self.crop(images)
+            images = torch.stack([self.crop(image) for image in images])
         return self.head(self.visual(images.contiguous(memory_format=torch.channels_last)))
 
 

@@ -3,7 +3,7 @@
 Timings (median of interleaved repeats, random weights, the policy's own ``forward``,
 ``get_optim_params`` and optimiser preset):
 
-* ``crop``: the training crop of the whole batch (a per-image RandomResizedCrop, batched);
+* ``crop``: the training crop of the whole batch (one torchvision crop per image);
 * ``image tower``: the vision tower's forward and backward pass;
 * ``text tower``: forward and backward for the batch's supervisions and the 58 primitives;
 * ``optimiser``: one AdamW step over every trained parameter;
@@ -74,7 +74,7 @@ def step_timings(model: str, batch_size: int, repeats: int) -> dict[str, float]:
 
     return interleaved_median_ms(
         {
-            "crop": lambda: policy.train_crop(batch[IMAGE_KEY]),
+            "crop": lambda: torch.stack([policy._train_crop(image) for image in batch[IMAGE_KEY]]),
             "image tower": image_tower,
             "text tower": text_tower,
             "optimiser": optimizer.step,

@@ -215,7 +215,7 @@ def test_clip_rt_plus_l1_loss_ignores_steps_past_the_episode_end():
     batch = {"observation.images.image": torch.rand(2, 3, 64, 64), "task": ["a", "b"], "action": torch.rand(2, 8, 7)}
     batch["action_is_pad"] = torch.zeros(2, 8, dtype=torch.bool)
     batch["action_is_pad"][1, 5:] = True
-    policy.train_crop = torch.nn.Identity()  # deterministic images: compare with the prediction below
+    policy._train_crop = torch.nn.Identity()  # deterministic images: compare with the prediction below
     loss, _ = policy(batch)
     predicted = policy._chunk(batch, for_loss=True)
     error = (predicted - batch["action"]).abs()

@@ -235,28 +235,3 @@ def test_a_free_form_amount_without_text_is_described_in_words():
     two_axes = np.array([[0.03, 0.07, 0, 0, 0, 0, 0, -1]], dtype=np.float32)
     with pytest.raises(ValueError, match="matches no primitive"):
         policy.supervision_targets({"action": torch.from_numpy(two_axes)})
-
-
-def test_training_crop_draws_one_box_per_image_as_torchvision_does():
-    import torchvision.transforms.v2.functional as TF
-
-    from lerobot_clip_rt.policies.common.modeling_clip_backbone import RandomResizedCrops
-
-    crop = RandomResizedCrops(64, scale=(0.5, 1.0))
-    torch.manual_seed(0)
-    boxes = crop.boxes(2000, 64, 64)
-    width, height = boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]
-    assert boxes[:, :2].min() >= 0 and boxes[:, 2].max() <= 64 and boxes[:, 3].max() <= 64
-    assert (width * height / 64**2).min() > 0.48 and (width / height).min() > 0.74 and (width / height).max() < 1.35
-    assert len({tuple(b.tolist()) for b in boxes[:20]}) == 20  # independent boxes, not one per batch
-
-    images = torch.rand(6, 3, 64, 64)
-    torch.manual_seed(1)
-    cropped = crop(images)
-    torch.manual_seed(1)
-    boxes = crop.boxes(6, 64, 64).int().tolist()
-    for image, out, (x1, y1, x2, y2) in zip(images, cropped, boxes, strict=True):
-        expected = TF.resized_crop(image, y1, x1, y2 - y1, x2 - x1, [64, 64], antialias=True)
-        torch.testing.assert_close(out[:, 2:-2, 2:-2], expected[:, 2:-2, 2:-2], atol=1e-5, rtol=0)  # borders differ
-    whole = RandomResizedCrops(64, scale=(1.0, 1.0), ratio=(1.0, 1.0))
-    torch.testing.assert_close(whole(images), images, atol=1e-6, rtol=0)

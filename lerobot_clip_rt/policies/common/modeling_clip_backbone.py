@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
-from torch import Tensor, nn
-from torchvision.ops import roi_align
+from torch import Tensor
+from torchvision.transforms import v2
 
 from lerobot_clip_rt.backbone import ClipBackbone
 from lerobot_clip_rt.policies.common.configuration_clip_backbone import ClipBackboneConfig
@@ -38,7 +37,8 @@ class ClipBackbonePolicy(PreTrainedPolicy):
         )
         if config.freeze_token_embedding:
             self.backbone.clip.token_embedding.requires_grad_(False)
-        self.train_crop = RandomResizedCrops(self.backbone.clip.visual.image_size, config.train_crop_scale)
+        image_size = self.backbone.clip.visual.image_size
+        self._train_crop = v2.RandomResizedCrop(image_size, scale=config.train_crop_scale, antialias=True)
 
     @classmethod
     def from_pretrained(cls, pretrained_name_or_path: str | Path, *, config=None, **kwargs: Any):
@@ -71,44 +71,8 @@ class ClipBackbonePolicy(PreTrainedPolicy):
             return self.backbone.encode_image(images), self.backbone.cached_instructions(_tasks(batch))
         self.backbone.invalidate_cache()
         if self.training:
-            images = self.train_crop(images)
+            images = torch.stack([self._train_crop(image) for image in images])
         return self.backbone.encode_image(images), self.backbone.encode_instructions(_tasks(batch))
-
-
-class RandomResizedCrops(nn.Module):
-    """torchvision's RandomResizedCrop drawn independently per image, for a whole batch at once.
-
-    Each image gets its own box (area fraction in ``scale``, aspect ratio in ``ratio``, up to ten
-    draws before falling back to the whole image, as torchvision samples), and one
-    ``roi_align`` call resamples every box bilinearly to ``size``: the same pixels as
-    torchvision's per-image bilinear crop away from the borders, in a fifth of the time
-    (3 against 16 ms for the demo's batch of 32).
-    """
-
-    def __init__(self, size: int | tuple[int, int], scale: tuple[float, float], ratio=(3 / 4, 4 / 3), tries: int = 10):
-        super().__init__()
-        self.size = (size, size) if isinstance(size, int) else tuple(size)
-        self.scale, self.log_ratio, self.tries = scale, (math.log(ratio[0]), math.log(ratio[1])), tries
-
-    def boxes(self, batch: int, height: int, width: int) -> Tensor:
-        """(batch, 4) crop boxes (x1, y1, x2, y2) in pixel coordinates."""
-        shape = (batch, self.tries)
-        area = height * width * torch.empty(shape).uniform_(*self.scale)
-        ratio = torch.exp(torch.empty(shape).uniform_(*self.log_ratio))
-        w, h = torch.sqrt(area * ratio).round(), torch.sqrt(area / ratio).round()
-        fits = (w > 0) & (w <= width) & (h > 0) & (h <= height)
-        first = fits.int().argmax(dim=1, keepdim=True)  # the first draw that fits
-        w, h = w.gather(1, first).squeeze(1), h.gather(1, first).squeeze(1)
-        none_fit = ~fits.any(dim=1)
-        w[none_fit], h[none_fit] = width, height
-        left = torch.floor(torch.rand(batch) * (width - w + 1))
-        top = torch.floor(torch.rand(batch) * (height - h + 1))
-        return torch.stack([left, top, left + w, top + h], dim=1)
-
-    def forward(self, images: Tensor) -> Tensor:
-        boxes = self.boxes(len(images), images.shape[-2], images.shape[-1]).to(images)
-        rois = torch.cat([torch.arange(len(images), dtype=images.dtype, device=images.device)[:, None], boxes], dim=1)
-        return roi_align(images, rois, output_size=self.size, spatial_scale=1.0, sampling_ratio=1, aligned=True)
 
 
 def _tasks(batch: dict[str, Any]) -> list[str]:
