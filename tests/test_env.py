@@ -98,6 +98,28 @@ def test_observation_and_lerobot_hooks(env):
     assert env.render().shape == (256, 256, 3)
 
 
+def _lit_housing_pixels(observation: dict) -> int:
+    """Pixels of the closed gripper's cyan light, lit or in shade: green and blue about equal, little
+    red (no object is cyan: blue ones have far less green than blue, green ones far less blue)."""
+    red, green, blue = observation["pixels"]["image"].astype(int).transpose(2, 0, 1)
+    cyan = (green > 40) & (blue > 40) & (3 * red < green) & (green > 0.7 * blue) & (blue > 0.7 * green)
+    return int(cyan.sum())
+
+
+def test_the_gripper_housing_is_lit_only_while_the_fingers_are_closed():
+    environment = TabletopEnv("pick", observation_width=64, observation_height=64, distractors=0)
+    observation, _ = environment.reset(seed=0)
+    assert _lit_housing_pixels(observation) == 0
+    closed, *_ = environment.step(_primitive("close the gripper"))
+    assert _lit_housing_pixels(closed) >= 30
+    opened, *_ = environment.step(_primitive("open the gripper"))
+    assert _lit_housing_pixels(opened) == 0
+    environment.step(_primitive("close the gripper"))
+    observation, _ = environment.reset(seed=1)
+    assert _lit_housing_pixels(observation) == 0
+    environment.close()
+
+
 @pytest.mark.parametrize("task", sorted(TASKS))
 def test_task_success_on_a_scripted_success_and_a_failure(task):
     env = TabletopEnv(task)

@@ -29,7 +29,16 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from lerobot_clip_rt.envs.scene import ARM_JOINTS, FINGER_OPEN, HINGED_HANDLES, INK_MARKS, SHADOW_MAP_SIZE, scene_xml
+from lerobot_clip_rt.envs.scene import (
+    ARM_JOINTS,
+    FINGER_OPEN,
+    HINGED_HANDLES,
+    HOUSING_CLOSED_RGBA,
+    HOUSING_OPEN_RGBA,
+    INK_MARKS,
+    SHADOW_MAP_SIZE,
+    scene_xml,
+)
 
 HOME_TCP = np.array([0.45, 0.0, 0.25])
 HOME_ROTATION = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -85,6 +94,7 @@ class TabletopRobot:
         """A door handle (``HINGED_HANDLES``) in the closed fingers: its door follows the hand."""
         self._attach_offset = np.eye(4)
         self.gripper_open = True
+        self._housing = self.model.geom("gripper_housing").id
         self._ink = np.array([self.model.geom(f"ink{i}").id for i in range(INK_MARKS)])
         self._decals = np.array([*self._ink, self.model.geom("circle").id, self.model.geom("square").id])
         self._decals_hidden = self.model.geom_pos[self._decals].copy()
@@ -141,7 +151,7 @@ class TabletopRobot:
         self.data.ctrl[:6] = self.home_joints
         self.data.ctrl[6:] = FINGER_OPEN
         self.attached = None
-        self.gripper_open = True
+        self._set_gripper_state(open_=True)
         self.model.geom_pos[self._decals] = self._decals_hidden
         self.model.geom_group[self._decals] = HIDDEN_GROUP
         self.ink_used = 0
@@ -238,7 +248,7 @@ class TabletopRobot:
         A grasped object follows the gripper rigidly and stops colliding until it is released,
         so the fingers hold it without squeezing the arm off its target.
         """
-        self.gripper_open = open_
+        self._set_gripper_state(open_)
         if open_:
             if self.attached is not None:
                 self._set_collisions(self.attached, True)
@@ -258,6 +268,11 @@ class TabletopRobot:
                     *self.body_pose(self.attached)
                 )
         self.settle(60)
+
+    def _set_gripper_state(self, open_: bool) -> None:
+        """Record the command and show it: the housing lights up while closed (see ``HOUSING_OPEN_RGBA``)."""
+        self.gripper_open = open_
+        self.model.geom_rgba[self._housing] = HOUSING_OPEN_RGBA if open_ else HOUSING_CLOSED_RGBA
 
     def _grasp_handle(self) -> None:
         """Hold a door handle that lies between the fingers: the door stops colliding (as a grasped

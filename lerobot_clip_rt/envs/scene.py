@@ -13,6 +13,11 @@ STATE_DIM = 7
 """The env's ``agent_pos``: tool position (3), tool rotation from home as a rotation vector (3), gripper."""
 ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 FINGER_OPEN = 0.04
+HOUSING_OPEN_RGBA, HOUSING_CLOSED_RGBA = (0.15, 0.15, 0.17, 1), (0.1, 0.8, 0.9, 1)
+"""The gripper housing is dark while the fingers are open and lit cyan (a colour no object has)
+once they close. At the tiny backbone's 64 px a finger travels about one pixel, which the paper's
+camera at 378 px shows plainly; without the light, the policy could not see a grasp it had made
+and looped on "close the gripper" or on lowering and raising an open hand over the object."""
 CUPS, DICE, PLATES = 3, 3, 2
 CUP_RADIUS, CUP_HALF_HEIGHT = 0.028, 0.045
 DIE_HALF = 0.02
@@ -287,8 +292,10 @@ def scene_xml(width: int, height: int, objects: bool = True) -> str:
 
     The camera faces the arm across the table and the fingers are dark against the light table:
     at the tiny backbone's 64 px, closing the gripper then changes 39-45 pixels instead of 13-22
-    from the paper's left-behind viewpoint, where the arm also covers the gripper near objects.
+    from the paper's left-behind viewpoint, where the arm also covers the gripper near objects
+    (before the housing's light, ``HOUSING_OPEN_RGBA``).
     """
+    housing = " ".join(map(str, HOUSING_OPEN_RGBA))
     return f"""
 <mujoco model="clip_rt_tabletop">
   <compiler angle="radian" autolimits="true"/>
@@ -336,7 +343,8 @@ def scene_xml(width: int, height: int, objects: bool = True) -> str:
                   <geom type="cylinder" size="0.035 0.02" pos="0 0.06 0" quat="0.7071 0.7071 0 0"
                         material="dark" mass="0.2"/>
                   <body name="gripper" pos="0 0.082 0" quat="0.7071 -0.7071 0 0" gravcomp="1">
-                    <geom type="box" size="0.05 0.02 0.025" pos="0 0 0.03" material="dark" mass="0.4"/>
+                    <geom name="gripper_housing" type="box" size="0.05 0.02 0.025" pos="0 0 0.03" rgba="{housing}"
+                          mass="0.4"/>
                     <site name="tcp" pos="0 0 0.13" size="0.005" rgba="1 0 0 0"/>
                     {_finger("finger_left", 1)}
                     {_finger("finger_right", -1)}
