@@ -1,0 +1,72 @@
+"""Where a trained CLIP-RT fails: roll a checkpoint out in the tabletop sim and print, for every
+episode, how it ended and the last primitives it chose.
+
+A failed episode is described by the tool's offset from the target object (x, y, z in metres),
+whether the fingers are open and whether the target is held: enough to tell a policy that
+cycles over the object from one that closes in the wrong place or never descends. Episodes use
+the seeds ``lerobot-eval`` uses in the demo (from 1,000,000), so the first 20 are the demo's.
+
+Run: ``.venv/bin/python benchmarks/diagnose_rollouts.py outputs/demo/train/clip_rt/run/checkpoints/last/pretrained_model
+--task pick --episodes 40`` (about a second per episode).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import torch
+from lerobot.envs.utils import preprocess_observation
+from lerobot.policies.factory import make_pre_post_processors
+
+from lerobot_clip_rt.demo import EVAL_SEED
+from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.policies.clip_rt import ClipRTPolicy
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoint", help="a pretrained_model folder of a clip_rt policy")
+    parser.add_argument("--task", default="pick")
+    parser.add_argument("--episodes", type=int, default=40)
+    parser.add_argument("--image_size", type=int, default=96, help="the camera size the policy was trained on")
+    parser.add_argument("--distractors", type=int, default=0)
+    parser.add_argument("--last", type=int, default=4, help="how many of the final primitives to print")
+    args = parser.parse_args()
+
+    policy = ClipRTPolicy.from_pretrained(args.checkpoint)
+    policy.eval()
+    preprocessor, _ = make_pre_post_processors(policy.config, pretrained_path=args.checkpoint)
+    env = TabletopEnv(args.task, observation_width=args.image_size, observation_height=args.image_size,
+                      distractors=args.distractors)  # fmt: skip
+    solved = 0
+    for episode in range(args.episodes):
+        observation, _ = env.reset(seed=EVAL_SEED + episode)
+        policy.reset()
+        chosen: list[str] = []
+        success = False
+        for _ in range(env.episode_length):
+            batch = preprocess_observation({"pixels": {"image": observation["pixels"]["image"][None]}})
+            batch = preprocessor({**batch, "task": [env.task_description]})
+            primitive = int(policy.score_primitives(batch)[0].argmax())
+            chosen.append(policy.vocabulary.texts[primitive])
+            action = policy.actions_of(torch.tensor([primitive]))[0].cpu().numpy()
+            observation, _, success, _, _ = env.step(action)
+            if success:
+                break
+        solved += success
+        offset = env.robot.tcp_pose()[0] - env.robot.body_pose(env.episode.target)[0]
+        ending = "solved" if success else (
+            f"tool - target {np.round(offset, 2).tolist()} m, fingers {'open' if env.robot.gripper_open else 'closed'}"
+            f"{', holding it' if env.robot.attached == env.episode.target else ''}"
+        )  # fmt: skip
+        print(f"{episode:3d} {env.task_description!r}: {ending}; last: {chosen[-args.last :]}")
+    env.close()
+    print(f"solved {solved}/{args.episodes}")
+
+
+if __name__ == "__main__":
+    main()
