@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,11 +13,12 @@ from lerobot_clip_rt.data.augmentation import (
     AugmentConfig,
     augment,
     augment_demos,
+    fingers_open_and_low,
     is_gripper_event,
     segment_bounds,
     segment_sums,
 )
-from lerobot_clip_rt.data.episodes import episode_directories, episode_meta, read_episode
+from lerobot_clip_rt.data.episodes import Step, episode_directories, episode_meta, read_episode
 from lerobot_clip_rt.data.teleop import TeleopConfig, collect
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary, supervision_for
 
@@ -87,6 +89,47 @@ def test_the_rewalk_takes_the_largest_steps_in_a_new_order_and_keeps_the_demo_ne
         assert kinds[-9:] == ["deviation", "recovery", "fine"] * 3
         np.testing.assert_array_equal(np.stack([s.action for s in steps if s.kind == "fine"]), actions[-3:])
     assert len(orders) > 1, "the re-walk's order should vary with the seed"
+
+
+GRASP = ["move arm forward by 10cm", "lower arm by 10cm", "lower arm by 1cm", "lower arm by 1cm",
+         "lower arm by 1cm", "close the gripper", "raise arm up by 10cm"]  # fmt: skip
+GRASP_HEIGHTS = [0.15, 0.15, 0.05, 0.04, 0.03, 0.02, 0.02]
+"""The tool's height before each step of GRASP, from 15 cm over the object down to it."""
+
+
+def _recorded(texts: list[str], heights: list[float]) -> list[Step]:
+    return [Step(name=str(i), image_path=Path(f"{i}.png"), instruction="pick the red dice", supervision=text,
+                 action=_a(text), prev_eef_pose=np.array([0.5, 0.0, z, 0, 0, 0]), eef_pose=np.zeros(6),
+                 source="teleop") for i, (text, z) in enumerate(zip(texts, heights, strict=True))]  # fmt: skip
+
+
+def test_open_fingers_are_low_only_below_10cm_and_before_they_close():
+    marks = fingers_open_and_low(_recorded(GRASP, GRASP_HEIGHTS), starts_open=True)
+    assert marks.tolist() == [False, False, True, True, True, True, False]
+    # A task that starts holding an object (place) has closed fingers until they open.
+    held = fingers_open_and_low(_recorded(["lower arm by 1cm", "open the gripper", "lower arm by 1cm"],
+                                          [0.05, 0.04, 0.04]), starts_open=False)  # fmt: skip
+    assert held.tolist() == [False, False, True]
+
+
+def test_deviations_near_the_table_with_open_fingers_go_upwards():
+    actions = np.stack([_a(t) for t in GRASP])
+    marks = fingers_open_and_low(_recorded(GRASP, GRASP_HEIGHTS), starts_open=True)
+    sideways_elsewhere = 0
+    for seed in range(20):
+        steps = augment(actions, random.Random(seed), marks)
+        np.testing.assert_allclose(segment_sums(steps)[0], actions[:5, :7].sum(axis=0), atol=1e-6)
+        # The first segment's deviations come before its three 1 cm steps down onto the object.
+        low = [s.action for s in steps if s.kind == "deviation" and s.segment == 0]
+        assert len(low) == 3 and all(d[2] > 0 and not d[:2].any() for d in low), low
+        # Without the marks the same steps deviate sideways too.
+        free = [s.action for s in augment(actions, random.Random(seed)) if s.kind == "deviation" and s.segment == 0]
+        sideways_elsewhere += sum(bool(d[:2].any()) for d in free)
+    assert sideways_elsewhere > 0
+    # Leaving the table (the waypoint 10 cm above) no upward step leads away: a sideways one is taken.
+    lift = np.stack([_a("raise arm up by 10cm")])
+    steps = augment(lift, random.Random(0), np.array([True]))
+    assert [s.kind for s in steps] == ["deviation", "recovery", "fine"] and steps[0].action[:2].any()
 
 
 def test_free_form_remainders_keep_sums_and_get_text():

@@ -40,6 +40,7 @@ from tqdm import tqdm
 from lerobot_clip_rt.data.episodes import (
     EPISODE_META,
     EpisodeWriter,
+    Step,
     complete_episode_directories,
     episode_index,
     episode_meta,
@@ -51,6 +52,7 @@ from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.errors import ConfigError, parse_config
 from lerobot_clip_rt.vocabulary import (
     GRIPPER_KEEP,
+    GRIPPER_OPEN,
     ROTATION_STEPS_RAD,
     supervision_for,
 )
@@ -63,6 +65,10 @@ FINE_ACTIONS = 3
 ARM_STILL = 1e-6
 MAX_REACH_ERROR_M = 0.01
 """A step that ends farther than this from its commanded pose was blocked by a collision."""
+LOW_TOOL_M = 0.1
+"""Below this tool height open fingers sweep through the objects on the table (a cup is 9 cm tall),
+so a deviation there goes upwards: a sideways one knocked a stamp before its grasp, and the demo's
+own steps that followed no longer did the task."""
 
 
 @dataclass(frozen=True)
@@ -136,8 +142,12 @@ def _largest_steps(distance: np.ndarray) -> list[tuple[int, float]]:
     return steps
 
 
-def augment(actions: np.ndarray, rng: random.Random) -> list[AugmentedStep]:
-    """One augmented trajectory for a demo's (T, 8) actions."""
+def augment(actions: np.ndarray, rng: random.Random, open_and_low: np.ndarray | None = None) -> list[AugmentedStep]:
+    """One augmented trajectory for a demo's (T, 8) actions.
+
+    ``open_and_low`` (T,) marks the demo steps before which the fingers are open and the tool is
+    below ``LOW_TOOL_M`` (``fingers_open_and_low``); their deviations go upwards. None: no step is.
+    """
     actions = np.asarray(actions, dtype=np.float64)
     out: list[AugmentedStep] = []
     for segment, (start, end) in enumerate(segment_bounds(actions)):
@@ -155,7 +165,7 @@ def augment(actions: np.ndarray, rng: random.Random) -> list[AugmentedStep]:
         for t in range(fine_start, end):
             to_waypoint = actions[t:end, :3].sum(axis=0)
             if np.linalg.norm(to_waypoint) > EPSILON_M:
-                deviation = _deviation(to_waypoint, rng)
+                deviation = _deviation(to_waypoint, rng, upward_only=open_and_low is not None and open_and_low[t])
                 recovery = -deviation
                 recovery[7] = GRIPPER_KEEP
                 out += [AugmentedStep(deviation, "deviation", segment), AugmentedStep(recovery, "recovery", segment)]
@@ -163,15 +173,32 @@ def augment(actions: np.ndarray, rng: random.Random) -> list[AugmentedStep]:
     return out
 
 
-def _deviation(remaining: np.ndarray, rng: random.Random) -> np.ndarray:
-    """A one-axis step that takes the gripper farther from the waypoint (z only ever upwards)."""
+def _deviation(remaining: np.ndarray, rng: random.Random, upward_only: bool = False) -> np.ndarray:
+    """A one-axis step that takes the gripper farther from the waypoint (z only ever upwards).
+
+    ``upward_only`` keeps it on z, unless no upward step of S leads away: the waypoint is at least
+    5 cm above, the fingers are leaving the table, and a sideways step is allowed again.
+    """
+    distance = np.linalg.norm(remaining)
+    upward_only = upward_only and any(np.linalg.norm(remaining - (0, 0, size)) > distance for size in STEP_SIZES_M)
     while True:
-        axis = rng.choice((0, 1, 2))
+        axis = 2 if upward_only else rng.choice((0, 1, 2))
         size = rng.choice(STEP_SIZES_M)
         value = size if axis == 2 else rng.choice((-size, size))
         candidate = _single_axis(axis, value)
-        if np.linalg.norm(remaining - candidate[:3]) > np.linalg.norm(remaining):
+        if np.linalg.norm(remaining - candidate[:3]) > distance:
             return candidate
+
+
+def fingers_open_and_low(steps: list[Step], starts_open: bool) -> np.ndarray:
+    """Per step of a recorded demo: whether the fingers are open and the tool is below ``LOW_TOOL_M``
+    before it (``starts_open``: the fingers at reset; some tasks start holding an object)."""
+    is_open, marks = starts_open, []
+    for step in steps:
+        marks.append(is_open and step.prev_eef_pose[2] < LOW_TOOL_M)
+        if is_gripper_event(step.action):
+            is_open = bool(step.action[7] == GRIPPER_OPEN)
+    return np.array(marks, dtype=bool)
 
 
 def segment_sums(steps: list[AugmentedStep], executed_only: bool = True) -> dict[int, np.ndarray]:
@@ -296,13 +323,18 @@ def _augment_demo(
     meta = episode_meta(directory)
     if "seed" not in meta or "task" not in meta:
         raise ValueError(f"{directory}: no sim seed/task in {EPISODE_META}; STA replays demos in the sim")
-    actions = np.stack([s.action for s in read_episode(directory)])
+    demo = read_episode(directory)
+    actions = np.stack([s.action for s in demo])
     task, distractors = meta["task"], meta.get("distractors")
     if (task, distractors) not in envs:
         size = config.image_size
         envs[task, distractors] = TabletopEnv(
             task, observation_width=size, observation_height=size, episode_length=10_000, distractors=distractors
         )
+    env = envs[task, distractors]
+    env.render_observations = False
+    env.reset(seed=meta["seed"])
+    open_and_low = fingers_open_and_low(demo, starts_open=env.robot.gripper_open)
     counts["demos"] += 1
     for k in range(config.per_demo):
         target = episode_path(config.output, directory.parent.name, episode_index(directory) * config.per_demo + k)
@@ -312,10 +344,10 @@ def _augment_demo(
             continue
         shutil.rmtree(target, ignore_errors=True)
         rng = random.Random(f"{config.seed}/{directory.parent.name}/{directory.name}/{k}")
-        trajectory = augment(actions, rng)
+        trajectory = augment(actions, rng, open_and_low)
         writer = EpisodeWriter(target, {**meta, "source": "augmented", "augments": str(directory), "sta_index": k})
         try:
-            report = execute_in_sim(envs[task, distractors], meta["seed"], trajectory, writer, rng)
+            report = execute_in_sim(env, meta["seed"], trajectory, writer, rng)
         except Exception as error:
             shutil.rmtree(target)
             raise RuntimeError(f"STA of {directory} failed ({error}); finished trajectories are kept, "
