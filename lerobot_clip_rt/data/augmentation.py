@@ -18,6 +18,8 @@ Where this differs from Algorithm 1, and why (measured in the README, *Why STA i
 * Near a waypoint the demo's own steps are kept, with a recovery before each, as the authors'
   release does (its last three actions of a segment). Their precision is what the task needs
   there; re-walking them in 1 cm steps replaced it with labels the camera cannot tell apart.
+* With the fingers open and the tool low, a deviation goes upwards (``LOW_TOOL_M``): a sideways
+  one can knock the object about to be grasped, and the demo's own steps then miss it.
 
 The augmented actions are executed in the sim, so every recorded state has its real image;
 trajectories the sim cannot execute (workspace clipping, collisions) are reported and dropped.
