@@ -23,7 +23,7 @@ from lerobot.envs.utils import preprocess_observation
 from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_clip_rt.demo import EVAL_SEED
-from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
 from lerobot_clip_rt.policies.clip_rt import ClipRTPolicy
 
 
@@ -42,21 +42,19 @@ def main() -> None:
     preprocessor, _ = make_pre_post_processors(policy.config, pretrained_path=args.checkpoint)
     env = TabletopEnv(args.task, observation_width=args.image_size, observation_height=args.image_size,
                       distractors=args.distractors)  # fmt: skip
+    chosen: list[str] = []
+
+    def act(observation: dict, instruction: str) -> np.ndarray:
+        batch = preprocess_observation({"pixels": {"image": observation["pixels"]["image"][None]}})
+        primitive = int(policy.score_primitives(preprocessor({**batch, "task": [instruction]}))[0].argmax())
+        chosen.append(policy.vocabulary.texts[primitive])
+        return policy.actions_of(torch.tensor([primitive]))[0].cpu().numpy()
+
     solved = 0
     for episode in range(args.episodes):
-        observation, _ = env.reset(seed=EVAL_SEED + episode)
         policy.reset()
-        chosen: list[str] = []
-        success = False
-        for _ in range(env.episode_length):
-            batch = preprocess_observation({"pixels": {"image": observation["pixels"]["image"][None]}})
-            batch = preprocessor({**batch, "task": [env.task_description]})
-            primitive = int(policy.score_primitives(batch)[0].argmax())
-            chosen.append(policy.vocabulary.texts[primitive])
-            action = policy.actions_of(torch.tensor([primitive]))[0].cpu().numpy()
-            observation, _, success, _, _ = env.step(action)
-            if success:
-                break
+        chosen.clear()
+        success = count_successes(env, act, 1, EVAL_SEED + episode) == 1  # the env is left in its end state
         solved += success
         offset = env.robot.tcp_pose()[0] - env.robot.body_pose(env.episode.target)[0]
         ending = "solved" if success else (
