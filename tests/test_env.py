@@ -285,7 +285,7 @@ def test_plates_are_too_wide_to_grasp():
 
 
 def test_task_sets_name_the_papers_sets():
-    common = ["point", "pick", "place", "push", "move", "knock_over", "slide", "pull"]
+    common = ["point", "pick", "place", "push", "move", "knock_over", "flip", "slide", "pull"]
     assert TeleopConfig(tasks=["common"]).tasks == common
     assert TeleopConfig(tasks=["point", "common"]).tasks == common
     novel = [
@@ -391,12 +391,46 @@ def test_hide_needs_the_cup_upside_down_over_the_toy_and_let_go():
         _go(env, np.array([*(toy[:2] + offset), tip_to_rim + 0.008]), gripper=GRIPPER_OPEN if release else GRIPPER_KEEP)
         return env.task.success(env.robot, env.episode)
 
-    env, seed = _seed_with("hide", lambda env: True)
+    env, seed = _seed_with("hide", lambda env: env.episode.progress["upside_down"])
     assert env.task_description.startswith("hide the ") and " toy bear with the " in env.task_description
-    assert env.robot.body_pose(env.episode.target)[1][2, 2] < -0.9, "the cup starts upside down"
+    assert env.robot.body_pose(env.episode.target)[1][2, 2] < -0.9, "this scene's cup starts upside down"
     assert put_cup(np.zeros(2)), "set down over the toy"
     assert not put_cup(np.array([0.0, 0.08])), "set down beside the toy"
     assert not put_cup(np.zeros(2), release=False), "still held over it"
+    env.close()
+
+
+@pytest.mark.parametrize("task", ["flip", "hide"])
+@pytest.mark.parametrize("upside_down", [False, True])
+def test_the_operator_turns_the_cup_over_by_a_side_grasp_when_it_must(task, upside_down):
+    """Flip turns the cup over from either start; hide turns an upright cup over before covering the
+    toy and lifts one already upside down from above."""
+    env, seed = _seed_with(task, lambda env: env.episode.progress["upside_down"] == upside_down)
+    assert (env.robot.body_pose(env.episode.target)[1][2, 2] < 0) == upside_down
+    operator, translator, said = ScriptedOperator(random.Random(seed)), OfflineTranslator(), []
+    operator.reset(env)
+    while (text := operator.next_supervision(env)) != "done" and len(said) < env.episode_length:
+        said.append(text)
+        env.step(translator.translate(text).action)
+    assert env.task.success(env.robot, env.episode), f"{env.task_description}: not solved by {said}"
+    ends_upside_down = env.robot.body_pose(env.episode.target)[1][2, 2] < -0.9
+    assert ends_upside_down == (task == "hide" or not upside_down)
+    side_grasp = any(text.startswith("roll") for text in said)
+    assert side_grasp == (task == "flip" or not upside_down), said
+    env.close()
+
+
+def test_flip_counts_only_a_cup_turned_over_standing_and_let_go():
+    env, _ = _seed_with("flip", lambda env: not env.episode.progress["upside_down"])
+    cup, position = env.episode.target, env.robot.body_pose(env.episode.target)[0]
+    lying = Rotation.from_euler("x", 90, degrees=True).as_quat(scalar_first=True)
+    for quat, solved in ((None, False), (lying, False), (np.array([0.0, 1.0, 0.0, 0.0]), True)):
+        env.robot.set_body_pose(cup, position, quat)
+        env.robot.settle()
+        assert env.task.success(env.robot, env.episode) == solved, quat
+    env.robot.set_body_pose(cup, position + np.array([0, 0, 0.1]), np.array([0.0, 1.0, 0.0, 0.0]))
+    env.robot.settle(1)  # one physics step: the pose is read back, the cup has not fallen yet
+    assert not env.task.success(env.robot, env.episode), "turned over but in the air"
     env.close()
 
 

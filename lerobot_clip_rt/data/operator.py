@@ -50,6 +50,9 @@ class Reach:
     """Bring the tool centre point to ``target()`` (computed when the sub-goal starts)."""
 
     target: Callable[[], np.ndarray]
+    careful: bool = False
+    """The operator's misjudgements fall short and never overshoot (moving in on a cup from the side,
+    an overshoot would push it away)."""
 
 
 @dataclass
@@ -101,14 +104,20 @@ def _pick(env: TabletopEnv, body: str) -> Iterator[Reach | Gripper]:
     yield _lift(env)
 
 
+def _over(env: TabletopEnv, where: str, held: str) -> np.ndarray:
+    """Where the tool goes (xy) for ``held`` to be centred over ``where``: a cup held from the side
+    is off the tool centre by a few centimetres."""
+    return _position(env, where)[:2] + env.robot.tcp_pose()[0][:2] - _position(env, held)[:2]
+
+
 def _put_down_on(env: TabletopEnv, where: str, held: str, on_top: bool = True) -> Iterator[Reach | Gripper]:
     """Carry ``held`` over ``where`` and set it down on its top (a plate), or, ``on_top=False``, on the
     table around it (a cup over a toy): lowered until its bottom is just above, then let go."""
-    yield _above(env, where, SAFE_HEIGHT)
+    yield Reach(lambda: np.array([*_over(env, where, held), SAFE_HEIGHT]))
 
     def just_above() -> np.ndarray:
         surface = _top(env, where) if on_top else 0.0
-        return np.array([*_position(env, where)[:2], surface + _tcp_above_bottom(env, held) + 0.008])
+        return np.array([*_over(env, where, held), surface + _tcp_above_bottom(env, held) + 0.008])
 
     yield Reach(just_above)
     yield Gripper(open=True)
@@ -139,6 +148,93 @@ def _push_legs(env: TabletopEnv, body: str, reference: str) -> Iterator[Reach | 
 
         yield Reach(through)
         yield _lift(env)
+
+
+ROLL_DIM = 3
+"""Index of the arm's roll in the 8D action; positive tips the tool to the left."""
+SIDE_REACH_M = 0.1
+"""How far beside a body the level tool comes down before moving in on it."""
+SIDE_CLEARANCE_M = 0.45
+"""How far the level gripper and wrist reach back along the table from the body they grasp."""
+WRIST_TURN_JOINT = 5
+"""Index of the arm joint that turns the gripper (positive gripper rotation turns it positive)."""
+
+
+def _roll(env: TabletopEnv) -> float:
+    """The tool's roll from pointing down (positive: tipped to the left, towards pointing at +y)."""
+    approach = env.robot.tcp_pose()[1][:, 2]  # (0, 0, -1) at home; rolled by r: (0, sin r, -cos r)
+    return float(np.arctan2(approach[1], -approach[2]))
+
+
+def _turn_about_tool(env: TabletopEnv, current: np.ndarray, wanted: np.ndarray) -> float:
+    """Gripper rotation (right-handed about the tool axis) that turns direction ``current`` onto
+    ``wanted``, both seen along the tool axis."""
+    axis = env.robot.tcp_pose()[1][:, 2]
+    return float(np.arctan2(axis @ np.cross(current, wanted), current @ wanted))
+
+
+def _side_of_approach(env: TabletopEnv, body: str) -> float:
+    """+1 to come at ``body`` pointing left (+y), -1 pointing right: the side whose strip of table
+    under the level gripper and wrist is clear, else the one whose nearest object is farthest; the
+    side towards the table's middle when both are clear."""
+    centre = _position(env, body)
+
+    def clearance(side: float) -> float:
+        behind = [
+            -side * (position[1] - centre[1])
+            for other in env.episode.colors
+            if other != body and abs((position := _position(env, other))[0] - centre[0]) < 0.08
+        ]
+        return min((d for d in behind if d > 0), default=np.inf)
+
+    inward = 1.0 if centre[1] >= 0 else -1.0
+    return inward if clearance(inward) >= min(clearance(-inward), SIDE_CLEARANCE_M) else -inward
+
+
+def _side_grasp(env: TabletopEnv, body: str) -> Iterator[Reach | Gripper | Turn]:
+    """Roll the tool level, pointing at ``body`` from its clear side (``_side_of_approach``), turn the
+    fingers to open along x, come down beside it, move in at its middle height and close: the grasp
+    that lets a gripper rotation turn a cup over."""
+    side = _side_of_approach(env, body)
+
+    def fingers_along_x() -> float:
+        angle = _turn_about_tool(env, env.robot.tcp_pose()[1][:, 0], np.array([1.0, 0.0, 0.0]))
+        return (angle + np.pi / 2) % np.pi - np.pi / 2  # either way along x will do
+
+    def beside(along: float, height: float | None = None) -> np.ndarray:
+        point = _position(env, body) + np.array([0.0, side * along, 0.0])
+        return point if height is None else np.array([*point[:2], height])
+
+    yield Gripper(open=True)
+    yield Turn(lambda: side * np.pi / 2 - _roll(env), dim=ROLL_DIM)
+    yield Turn(fingers_along_x)
+    yield Reach(lambda: beside(-SIDE_REACH_M, SAFE_HEIGHT))
+    yield Reach(lambda: beside(-SIDE_REACH_M))
+    yield Reach(lambda: beside(0.02), careful=True)  # the body's middle between the pads, 2 cm short of the tips
+    yield Gripper(open=False)
+
+
+def _grasp_and_turn_over(env: TabletopEnv, cup: str) -> Iterator[Reach | Gripper | Turn]:
+    """Grasp the cup from the side, lift it and turn it over by rotating the gripper half a turn."""
+    yield from _side_grasp(env, cup)
+    yield _lift(env)
+    wanted = np.array([0.0, 0.0, 1.0 if env.episode.progress["upside_down"] else -1.0])
+
+    def half_turn_left() -> float:
+        angle = _turn_about_tool(env, env.robot.body_pose(cup)[1][:, 2], wanted)
+        if abs(angle) < np.radians(150):
+            return angle
+        # Either way round: the one that turns the wrist back from its joint limit.
+        return float(-np.sign(env.robot.data.qpos[env.robot.arm_qpos[WRIST_TURN_JOINT]]) * abs(angle))
+
+    yield Turn(half_turn_left)
+
+
+def _flip(env: TabletopEnv, cup: str) -> Iterator[Reach | Gripper | Turn]:
+    """Turn the cup over and lay it down where it is."""
+    yield from _grasp_and_turn_over(env, cup)
+    yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], _tcp_above_bottom(env, cup) + 0.008]))
+    yield Gripper(open=True)
 
 
 def _slide_to(env: TabletopEnv, body: str, reference: str) -> Iterator[Reach | Gripper]:
@@ -346,8 +442,13 @@ def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
         yield from _erase(env)
     elif task == "stamp":
         yield from _stamp(env)
+    elif task == "flip":
+        yield from _flip(env, target)
     elif task == "hide":
-        yield from _pick(env, target)
+        if episode.progress["upside_down"]:
+            yield from _pick(env, target)
+        else:
+            yield from _grasp_and_turn_over(env, target)
         yield from _put_down_on(env, reference, target, on_top=False)
     else:
         raise ValueError(f"no script for task '{task}'")
@@ -394,7 +495,7 @@ class ScriptedOperator:
             if np.abs(error).max() < TOLERANCE_M:
                 self._goal = None
                 continue
-            return self._say_move(error)
+            return self._say_move(error, self._goal.careful)
 
     def _say_turn(self, remaining: float, dim: int) -> str:
         """The largest rotation of the table about ``dim`` that does not overshoot by more than 2.5 degrees."""
@@ -403,14 +504,15 @@ class ScriptedOperator:
         offset = 4 + granularity if remaining > 0 else 3 - granularity
         return sample_paraphrase(dim * 8 + offset, self.rng)
 
-    def _say_move(self, error: np.ndarray) -> str:
+    def _say_move(self, error: np.ndarray, careful: bool) -> str:
         axis = int(np.argmax(np.abs(error)))
         distance = abs(error[axis])
         granularity = max([i for i, step in enumerate(POSITION_STEPS_M) if step <= distance + 0.004] or [0])
         if self.rng.random() < self.misjudge_probability:
             # Misjudged by one granularity, but never overshooting downwards onto the table.
             wrong = granularity + self.rng.choice([-1, 1])
-            granularity = min(3, max(0, min(wrong, granularity) if axis == 2 and error[axis] < 0 else wrong))
+            short_only = careful or (axis == 2 and error[axis] < 0)
+            granularity = min(3, max(0, min(wrong, granularity) if short_only else wrong))
         offset = 4 + granularity if error[axis] > 0 else 3 - granularity
         return sample_paraphrase(axis * 8 + offset, self.rng)
 

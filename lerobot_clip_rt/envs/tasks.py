@@ -1,7 +1,7 @@
 """The paper's Common and Novel tasks in the tabletop sim: scene sampling, instructions and success checks.
 
-Eight of the nine Common tasks (Appendix H): Point, Pick, Place, Push, Move, Knock Over, Slide
-and Pull; the nine Novel tasks: Draw a Line, Pour, Open the Cabinet, Play with the Car, Close the
+The nine Common tasks (Appendix H): Point, Pick, Place, Push, Move, Knock Over, Flip, Slide and
+Pull; the nine Novel tasks: Draw a Line, Pour, Open the Cabinet, Play with the Car, Close the
 Laptop, Erase the Whiteboard, Open the Trashcan, Stamp and Hide. Each episode draws object kinds,
 colours and placements from the env's seed; the instruction is phrased like the paper's ("point
 at the yellow cup", "push the red dice to the blue dice", "pull out the tissue").
@@ -313,6 +313,45 @@ class KnockOverTask(Task):
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
         axis = robot.body_pose(episode.target)[1][:, 2]
         return bool(np.degrees(np.arccos(np.clip(abs(axis[2]), 0, 1))) > 60)
+
+
+UPSIDE_DOWN_WXYZ = np.array([0.0, 1.0, 0.0, 0.0])
+"""A half turn about x: a cup with its opening down."""
+
+
+def _cup_standing(robot: TabletopRobot, cup: str, upside_down: bool) -> bool:
+    """The plastic cup stands on the table, let go, within 25 degrees of upright (or of upside down)."""
+    position, rotation = robot.body_pose(cup)
+    level = rotation[2, 2] < -0.9 if upside_down else rotation[2, 2] > 0.9
+    return bool(level and position[2] < COVER_CUP_HALF_HEIGHT + 0.01 and robot.attached != cup)
+
+
+def _stand_cup(robot: TabletopRobot, rng: np.random.Generator, episode: Episode, xy: np.ndarray,
+               upside_down_probability: float) -> None:  # fmt: skip
+    """Stand the plastic cup at ``xy``, upside down with the given probability (``progress["upside_down"]``)."""
+    upside_down = bool(rng.random() < upside_down_probability)
+    pose = UPSIDE_DOWN_WXYZ if upside_down else None
+    robot.set_body_pose(episode.target, np.array([*xy, COVER_CUP_HALF_HEIGHT + 0.001]), pose)
+    episode.progress["upside_down"] = upside_down
+
+
+class FlipTask(Task):
+    """Turn the plastic cup over and lay it down (Appendix H's Flip). It starts upright or upside
+    down at random, so the policy has to see which way up it stands. The sim flips no plates: a
+    plain disc looks the same either way up."""
+
+    name, max_steps, objects = "flip", 40, ("plastic cup", "dice")
+
+    def prepare(
+        self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
+    ) -> None:
+        _stand_cup(robot, rng, episode, placed[episode.target], upside_down_probability=0.5)
+
+    def instruction(self, episode: Episode) -> str:
+        return f"flip the {episode.describe(episode.target)}"
+
+    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
+        return _cup_standing(robot, episode.target, upside_down=not episode.progress["upside_down"])
 
 
 class SlideTask(Task):
@@ -823,43 +862,37 @@ def _close_to(points: tuple[np.ndarray, ...], targets: tuple[np.ndarray, ...], w
 
 
 class HideTask(Task):
-    """Novel: put the plastic cup upside down over the toy so that it is hidden (Appendix H).
+    """Novel: put the plastic cup upside down over the toy so that it is hidden (Appendix H). The
+    cup stands upright, to be turned over first, or (one time in two) upside down already."""
 
-    The cup starts upside down here: turning an upright cup over takes a regrasp with this arm's
-    parallel gripper, which its scripted operator does not plan yet.
-    """
-
-    name, max_steps, objects = "hide", 40, ("plastic cup", "toy bear", "dice", "cup")
+    name, max_steps, objects = "hide", 50, ("plastic cup", "toy bear", "dice")
     needed = 2
 
     def prepare(
         self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
     ) -> None:
-        position = np.array([*placed[episode.target], COVER_CUP_HALF_HEIGHT + 0.001])
-        robot.set_body_pose(episode.target, position, np.array([0.0, 1.0, 0.0, 0.0]))  # opening down
+        _stand_cup(robot, rng, episode, placed[episode.target], upside_down_probability=0.5)
 
     def instruction(self, episode: Episode) -> str:
         return f"hide the {episode.describe(episode.reference)} with the {episode.describe(episode.target)}"
 
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        cup, toy = robot.body_pose(episode.target), robot.body_pose(episode.reference)[0]
-        upside_down = cup[1][2, 2] < -0.9
-        on_table = cup[0][2] < COVER_CUP_HALF_HEIGHT + 0.01 and robot.attached != episode.target
-        around = np.linalg.norm(cup[0][:2] - toy[:2]) < COVER_CUP_RADIUS - COVER_CUP_WALL
-        return bool(upside_down and on_table and around)
+        cup, toy = robot.body_pose(episode.target)[0], robot.body_pose(episode.reference)[0]
+        around = np.linalg.norm(cup[:2] - toy[:2]) < COVER_CUP_RADIUS - COVER_CUP_WALL
+        return bool(around and _cup_standing(robot, episode.target, upside_down=True))
 
 
 TASKS: dict[str, Task] = {
     task.name: task
     for task in (
-        PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask(), SlideTask(), PullTask(),
-        CloseLaptopTask(), PlayCarTask(), OpenTrashcanTask(), StampTask(), HideTask(), DrawLineTask(),
-        EraseWhiteboardTask(), PourTask(), OpenCabinetTask(),
+        PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask(), FlipTask(), SlideTask(),
+        PullTask(), CloseLaptopTask(), PlayCarTask(), OpenTrashcanTask(), StampTask(), HideTask(),
+        DrawLineTask(), EraseWhiteboardTask(), PourTask(), OpenCabinetTask(),
     )
 }  # fmt: skip
 """Task name (``--env.task``) -> task."""
 TASK_SETS: dict[str, tuple[str, ...]] = {
-    "common": ("point", "pick", "place", "push", "move", "knock_over", "slide", "pull"),
+    "common": ("point", "pick", "place", "push", "move", "knock_over", "flip", "slide", "pull"),
     "novel": (
         "draw_line",
         "pour",
@@ -872,7 +905,7 @@ TASK_SETS: dict[str, tuple[str, ...]] = {
         "hide",
     ),
 }
-"""The paper's task sets by name (Fig. 4, in Appendix H's order), as far as the sim has them."""
+"""The paper's task sets by name (Fig. 4, in Appendix H's order)."""
 
 
 def expand_task_sets(names: list[str]) -> list[str]:
