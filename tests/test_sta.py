@@ -91,6 +91,23 @@ def test_the_rewalk_takes_the_largest_steps_in_a_new_order_and_keeps_the_demo_ne
     assert len(orders) > 1, "the re-walk's order should vary with the seed"
 
 
+@pytest.mark.parametrize("turned_first", [True, False])
+def test_the_rewalk_turns_the_tool_where_the_demo_did(turned_first):
+    """A level side grasp rolls the tool at the safe height before coming down (rolled low, the
+    gripper hits the table); a pour tilts the tool once it is over the bowl."""
+    turns = ["roll arm 90 degrees clockwise", "rotate gripper 90 degrees clockwise"]
+    moves = ["lower arm by 10cm", "move arm to the left by 10cm", "move arm to the left by 5cm"]
+    texts = [*turns, *moves] if turned_first else [*moves, *turns]
+    actions = np.stack([_a(t) for t in [*texts, *["move arm to the left by 1cm"] * 3]])
+    for seed in range(5):
+        rewalk = [s for s in augment(actions, random.Random(seed)) if s.kind in ("diversify", "rotation")]
+        kinds = [s.kind for s in rewalk]
+        assert kinds == (["rotation"] * 2 + ["diversify"] * 3 if turned_first else ["diversify"] * 3 + ["rotation"] * 2)
+        assert [s.action[3:7].tolist() for s in rewalk if s.kind == "rotation"] == [
+            a[3:7].tolist() for a in actions if a[3:7].any()
+        ]
+
+
 GRASP = ["move arm forward by 10cm", "lower arm by 10cm", "lower arm by 1cm", "lower arm by 1cm",
          "lower arm by 1cm", "close the gripper", "raise arm up by 10cm"]  # fmt: skip
 GRASP_HEIGHTS = [0.15, 0.15, 0.05, 0.04, 0.03, 0.02, 0.02]

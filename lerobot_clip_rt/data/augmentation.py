@@ -5,7 +5,8 @@ progress along any axis. The start of each segment is re-walked in a new order o
 S = {1, 5, 10} cm (*diversification*); its last ``FINE_ACTIONS`` steps, those close to the
 waypoint, are the demo's own, each preceded by a deviation that pushes the gripper off course
 and the deviation's reversal (*recovery*: only the reversal is recorded); the re-walked part's
-rotations follow its translation. Every segment's summed motion is preserved exactly.
+rotations come where the demo made them, before its translation or after. Every segment's summed
+motion is preserved exactly.
 
 Where this differs from Algorithm 1, and why (measured in the README, *Why STA is built this way*):
 
@@ -160,10 +161,14 @@ def augment(actions: np.ndarray, rng: random.Random, open_and_low: np.ndarray | 
         rewalked = actions[start:fine_start, :7].sum(axis=0)
         steps = _largest_steps(rewalked[:3])
         rng.shuffle(steps)
-        out += [AugmentedStep(_single_axis(axis, value), "diversify", segment) for axis, value in steps]
-        for dim in range(3, 7):
-            for angle in _rotation_steps(rewalked[dim]) if abs(rewalked[dim]) > 1e-6 else []:
-                out.append(AugmentedStep(_single_axis(dim, angle), "rotation", segment))
+        translations = [AugmentedStep(_single_axis(axis, value), "diversify", segment) for axis, value in steps]
+        rotations = [
+            AugmentedStep(_single_axis(dim, angle), "rotation", segment)
+            for dim in range(3, 7)
+            for angle in (_rotation_steps(rewalked[dim]) if abs(rewalked[dim]) > 1e-6 else [])
+        ]
+        turned_first = _turns_before_moving(actions[start:fine_start])
+        out += rotations + translations if turned_first else translations + rotations
         for t in range(fine_start, end):
             to_waypoint = actions[t:end, :3].sum(axis=0)
             if np.linalg.norm(to_waypoint) > EPSILON_M:
@@ -173,6 +178,15 @@ def augment(actions: np.ndarray, rng: random.Random, open_and_low: np.ndarray | 
                 out += [AugmentedStep(deviation, "deviation", segment), AugmentedStep(recovery, "recovery", segment)]
             out.append(AugmentedStep(actions[t].astype(np.float32), "fine", segment))
     return out
+
+
+def _turns_before_moving(actions: np.ndarray) -> bool:
+    """Whether the demo's first rotation comes before its first translation: the tool was turned
+    where there was room (a level tool's roll before coming down beside a cup), so the re-walk turns
+    it first too; otherwise its rotations follow its translation."""
+    moving = np.flatnonzero(np.abs(actions[:, :3]).max(axis=1) > ARM_STILL)
+    turning = np.flatnonzero(np.abs(actions[:, 3:7]).max(axis=1) > ARM_STILL)
+    return bool(turning.size and (not moving.size or turning[0] < moving[0]))
 
 
 def _deviation(remaining: np.ndarray, rng: random.Random, upward_only: bool = False) -> np.ndarray:
