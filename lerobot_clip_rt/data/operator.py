@@ -124,6 +124,10 @@ def _put_down_on(env: TabletopEnv, where: str, held: str, on_top: bool = True) -
     yield _lift(env)
 
 
+PUSH_PASSES = 3
+"""Rounds of pushing: a die that slid off the closed fingers is pushed again from where it stopped."""
+
+
 def _push_legs(env: TabletopEnv, body: str, reference: str) -> Iterator[Reach | Gripper]:
     """Close the fingers into a paddle, then push along x and then along y from behind."""
     yield Gripper(open=False)
@@ -416,7 +420,8 @@ def plan(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
         yield from _pick(env, target)
         yield from _put_down_on(env, reference, target)
     elif task == "push":
-        yield from _push_legs(env, target, reference)
+        for _ in range(PUSH_PASSES):
+            yield from _push_legs(env, target, reference)
     elif task == "knock_over":
         yield Gripper(open=False)
         yield Reach(lambda: _position(env, target) + np.array([-0.075, 0, SAFE_HEIGHT]))

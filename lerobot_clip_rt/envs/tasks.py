@@ -280,7 +280,7 @@ def _resting_on(robot: TabletopRobot, body: str, plate: str) -> bool:
 
 
 class PushTask(Task):
-    name, max_steps, objects = "push", 40, ("dice", "dice", "cup")
+    name, max_steps, objects = "push", 60, ("dice", "dice", "cup")
     needed = 2
 
     def instruction(self, episode: Episode) -> str:
