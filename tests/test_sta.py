@@ -11,15 +11,19 @@ from conftest import assert_supervision_says_the_action
 
 from lerobot_clip_rt.data.augmentation import (
     AugmentConfig,
+    AugmentedStep,
     augment,
     augment_demos,
+    execute_in_sim,
     fingers_open_and_low,
     is_gripper_event,
     segment_bounds,
     segment_sums,
 )
-from lerobot_clip_rt.data.episodes import Step, episode_directories, episode_meta, read_episode
+from lerobot_clip_rt.data.episodes import EpisodeWriter, Step, episode_directories, episode_meta, read_episode
 from lerobot_clip_rt.data.teleop import TeleopConfig, collect
+from lerobot_clip_rt.envs.robot import WORKSPACE_LOW
+from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary, supervision_for
 
 
@@ -156,6 +160,22 @@ def test_free_form_remainders_keep_sums_and_get_text():
     np.testing.assert_allclose(segment_sums(steps)[0], demo[:, :7].sum(axis=0), atol=1e-6)
     texts = [supervision_for(s.action, random.Random(0)) for s in steps if s.recorded]
     assert any("0.4cm" in t for t in texts), texts
+
+
+@pytest.mark.parametrize(("overshoot_m", "kept"), [(0.001, True), (0.006, False)])
+def test_a_step_onto_the_workspace_floor_is_kept_unless_the_box_cuts_it_by_more_than_3mm(tmp_path, overshoot_m, kept):
+    """Push's closed fingers come down to the box's floor; replayed after a deviation's round trip
+    the demo's last step down ends a millimetre lower than it did and is shortened by that much."""
+    env = TabletopEnv("push", observation_width=32, observation_height=32, distractors=0)
+    env.reset(seed=0)
+    down_to_floor = WORKSPACE_LOW[2] - env.robot.tcp_pose()[0][2]
+    steps = [AugmentedStep(np.array([0, 0, d, 0, 0, 0, 0, -1], dtype=np.float32), "fine", 0)
+             for d in (down_to_floor + 0.02, -0.02 - overshoot_m)]  # fmt: skip
+    writer = EpisodeWriter(tmp_path / "episode", {"task": "push", "seed": 0})
+    report = execute_in_sim(env, 0, steps, writer, random.Random(0))
+    assert (report.failure != "a fine step left the workspace") == kept, report
+    assert report.recorded == (2 if kept else 1)
+    env.close()
 
 
 def test_augmented_episodes_were_executed_and_recorded(collected):

@@ -66,6 +66,10 @@ EPSILON_M = 1e-6
 FINE_ACTIONS = 3
 """The demo's own last steps of each segment, kept as they are, each after a recovery."""
 ARM_STILL = 1e-6
+MAX_CLIP_M = 0.003
+"""A step the workspace box shortened by more than this left the workspace. A demo's own step that
+ended on the box's floor (push's closed fingers at the table) is shortened by a millimetre or two
+when it is replayed after a deviation's round trip, and is recorded as executed."""
 MAX_REACH_ERROR_M = 0.01
 """A step that ends farther than this from its commanded pose was blocked by a collision."""
 LOW_TOOL_M = 0.1
@@ -255,7 +259,7 @@ def execute_in_sim(
             image = observation["pixels"]["image"]
             env.render_observations = i + 1 < len(steps) and steps[i + 1].recorded
             observation, _, _, info = step_and_record(env, step.action, image, writer, supervision, "augmented")
-            if info["clipped"]:
+            if np.abs(step.action[:3] - info["executed_action"][:3]).max() > MAX_CLIP_M:
                 return ExecutionReport(recorded, False, f"a {step.kind} step left the workspace")
             if info["reached_error"] > MAX_REACH_ERROR_M:
                 return ExecutionReport(recorded, False, f"a {step.kind} step was blocked by a collision")
