@@ -160,6 +160,9 @@ SIDE_REACH_M = 0.1
 """How far beside a body the level tool comes down before moving in on it."""
 SIDE_CLEARANCE_M = 0.45
 """How far the level gripper and wrist reach back along the table from the body they grasp."""
+SIDE_STRIP_HALF_WIDTH_M = 0.08
+"""Half the width of the strip they sweep: the gripper housing is 5 cm either side of the tool, and
+a cup is 3 cm across the middle."""
 WRIST_TURN_JOINT = 5
 """Index of the arm joint that turns the gripper (positive gripper rotation turns it positive)."""
 
@@ -184,12 +187,14 @@ def _side_of_approach(env: TabletopEnv, body: str) -> float:
     centre = _position(env, body)
 
     def clearance(side: float) -> float:
-        behind = [
-            -side * (position[1] - centre[1])
-            for other in env.episode.colors
-            if other != body and abs((position := _position(env, other))[0] - centre[0]) < 0.08
-        ]
-        return min((d for d in behind if d > 0), default=np.inf)
+        """How far back the nearest object in the strip on that side is."""
+        distances = []
+        for other in env.episode.colors:
+            position = _position(env, other)
+            behind = -side * (position[1] - centre[1])
+            if other != body and abs(position[0] - centre[0]) < SIDE_STRIP_HALF_WIDTH_M and behind > 0:
+                distances.append(behind)
+        return min(distances, default=np.inf)
 
     inward = 1.0 if centre[1] >= 0 else -1.0
     return inward if clearance(inward) >= min(clearance(-inward), SIDE_CLEARANCE_M) else -inward
@@ -224,14 +229,14 @@ def _grasp_and_turn_over(env: TabletopEnv, cup: str) -> Iterator[Reach | Gripper
     yield _lift(env)
     wanted = np.array([0.0, 0.0, 1.0 if env.episode.progress["upside_down"] else -1.0])
 
-    def half_turn_left() -> float:
+    def rest_of_half_turn() -> float:
         angle = _turn_about_tool(env, env.robot.body_pose(cup)[1][:, 2], wanted)
         if abs(angle) < np.radians(150):
             return angle
         # Either way round: the one that turns the wrist back from its joint limit.
         return float(-np.sign(env.robot.data.qpos[env.robot.arm_qpos[WRIST_TURN_JOINT]]) * abs(angle))
 
-    yield Turn(half_turn_left)
+    yield Turn(rest_of_half_turn)
 
 
 def _flip(env: TabletopEnv, cup: str) -> Iterator[Reach | Gripper | Turn]:

@@ -326,10 +326,9 @@ def _cup_standing(robot: TabletopRobot, cup: str, upside_down: bool) -> bool:
     return bool(level and position[2] < COVER_CUP_HALF_HEIGHT + 0.01 and robot.attached != cup)
 
 
-def _stand_cup(robot: TabletopRobot, rng: np.random.Generator, episode: Episode, xy: np.ndarray,
-               upside_down_probability: float) -> None:  # fmt: skip
-    """Stand the plastic cup at ``xy``, upside down with the given probability (``progress["upside_down"]``)."""
-    upside_down = bool(rng.random() < upside_down_probability)
+def _stand_cup(robot: TabletopRobot, rng: np.random.Generator, episode: Episode, xy: np.ndarray) -> None:
+    """Stand the plastic cup at ``xy``, upside down one time in two (``progress["upside_down"]``)."""
+    upside_down = bool(rng.random() < 0.5)
     pose = UPSIDE_DOWN_WXYZ if upside_down else None
     robot.set_body_pose(episode.target, np.array([*xy, COVER_CUP_HALF_HEIGHT + 0.001]), pose)
     episode.progress["upside_down"] = upside_down
@@ -345,7 +344,7 @@ class FlipTask(Task):
     def prepare(
         self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
     ) -> None:
-        _stand_cup(robot, rng, episode, placed[episode.target], upside_down_probability=0.5)
+        _stand_cup(robot, rng, episode, placed[episode.target])
 
     def instruction(self, episode: Episode) -> str:
         return f"flip the {episode.describe(episode.target)}"
@@ -871,7 +870,7 @@ class HideTask(Task):
     def prepare(
         self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
     ) -> None:
-        _stand_cup(robot, rng, episode, placed[episode.target], upside_down_probability=0.5)
+        _stand_cup(robot, rng, episode, placed[episode.target])
 
     def instruction(self, episode: Episode) -> str:
         return f"hide the {episode.describe(episode.reference)} with the {episode.describe(episode.target)}"
