@@ -326,25 +326,25 @@ def _cup_standing(robot: TabletopRobot, cup: str, upside_down: bool) -> bool:
     return bool(level and position[2] < COVER_CUP_HALF_HEIGHT + 0.01 and robot.attached != cup)
 
 
-def _stand_cup(robot: TabletopRobot, rng: np.random.Generator, episode: Episode, xy: np.ndarray) -> None:
-    """Stand the plastic cup at ``xy``, upside down one time in two (``progress["upside_down"]``)."""
-    upside_down = bool(rng.random() < 0.5)
-    pose = UPSIDE_DOWN_WXYZ if upside_down else None
-    robot.set_body_pose(episode.target, np.array([*xy, COVER_CUP_HALF_HEIGHT + 0.001]), pose)
-    episode.progress["upside_down"] = upside_down
+class CupTask(Task):
+    """Base of the tasks on the plastic cup (the target): it stands upright or upside down, one time
+    in two (``progress["upside_down"]``)."""
+
+    def prepare(
+        self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
+    ) -> None:
+        upside_down = bool(rng.random() < 0.5)
+        position = np.array([*placed[episode.target], COVER_CUP_HALF_HEIGHT + 0.001])
+        robot.set_body_pose(episode.target, position, UPSIDE_DOWN_WXYZ if upside_down else None)
+        episode.progress["upside_down"] = upside_down
 
 
-class FlipTask(Task):
+class FlipTask(CupTask):
     """Turn the plastic cup over and lay it down (Appendix H's Flip). It starts upright or upside
     down at random, so the policy has to see which way up it stands. The sim flips no plates: a
     plain disc looks the same either way up."""
 
     name, max_steps, objects = "flip", 40, ("plastic cup", "dice")
-
-    def prepare(
-        self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
-    ) -> None:
-        _stand_cup(robot, rng, episode, placed[episode.target])
 
     def instruction(self, episode: Episode) -> str:
         return f"flip the {episode.describe(episode.target)}"
@@ -860,17 +860,12 @@ def _close_to(points: tuple[np.ndarray, ...], targets: tuple[np.ndarray, ...], w
     return all(np.linalg.norm(p - t) < within for p, t in zip(points, targets, strict=True))
 
 
-class HideTask(Task):
+class HideTask(CupTask):
     """Novel: put the plastic cup upside down over the toy so that it is hidden (Appendix H). The
     cup stands upright, to be turned over first, or (one time in two) upside down already."""
 
     name, max_steps, objects = "hide", 50, ("plastic cup", "toy bear", "dice")
     needed = 2
-
-    def prepare(
-        self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
-    ) -> None:
-        _stand_cup(robot, rng, episode, placed[episode.target])
 
     def instruction(self, episode: Episode) -> str:
         return f"hide the {episode.describe(episode.reference)} with the {episode.describe(episode.target)}"
