@@ -20,7 +20,7 @@ from lerobot_clip_rt.envs import ClipRTTabletopEnv
 from lerobot_clip_rt.envs.robot import HOME_ROTATION, WORKSPACE_HIGH
 from lerobot_clip_rt.envs.scene import BOARD_HALF, ERASER_HALF, STAMP_HALF, TISSUE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
-from lerobot_clip_rt.envs.tasks import TASK_SETS, TASKS
+from lerobot_clip_rt.envs.tasks import TASK_SETS, TASKS, UPSIDE_DOWN_WXYZ
 from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.vocabulary import GRIPPER_CLOSE, GRIPPER_KEEP, GRIPPER_OPEN, LOOKUP_TABLE, PRIMITIVE_TEXTS
 
@@ -424,11 +424,11 @@ def test_flip_counts_only_a_cup_turned_over_standing_and_let_go():
     env, _ = _seed_with("flip", lambda env: not env.episode.progress["upside_down"])
     cup, position = env.episode.target, env.robot.body_pose(env.episode.target)[0]
     lying = Rotation.from_euler("x", 90, degrees=True).as_quat(scalar_first=True)
-    for quat, solved in ((None, False), (lying, False), (np.array([0.0, 1.0, 0.0, 0.0]), True)):
+    for quat, solved in ((None, False), (lying, False), (UPSIDE_DOWN_WXYZ, True)):
         env.robot.set_body_pose(cup, position, quat)
         env.robot.settle()
         assert env.task.success(env.robot, env.episode) == solved, quat
-    env.robot.set_body_pose(cup, position + np.array([0, 0, 0.1]), np.array([0.0, 1.0, 0.0, 0.0]))
+    env.robot.set_body_pose(cup, position + np.array([0, 0, 0.1]), UPSIDE_DOWN_WXYZ)
     env.robot.settle(1)  # one physics step: the pose is read back, the cup has not fallen yet
     assert not env.task.success(env.robot, env.episode), "turned over but in the air"
     env.close()

@@ -173,6 +173,12 @@ def _roll(env: TabletopEnv) -> float:
     return float(np.arctan2(approach[1], -approach[2]))
 
 
+def _onto_axis(angle: float) -> float:
+    """A turn onto an axis, either of whose directions will do: ``angle`` or the one a half turn
+    from it, whichever is smaller."""
+    return (angle + np.pi / 2) % np.pi - np.pi / 2
+
+
 def _turn_about_tool(env: TabletopEnv, current: np.ndarray, wanted: np.ndarray) -> float:
     """Gripper rotation (right-handed about the tool axis) that turns direction ``current`` onto
     ``wanted``, both seen along the tool axis."""
@@ -207,8 +213,7 @@ def _side_grasp(env: TabletopEnv, body: str) -> Iterator[Reach | Gripper | Turn]
     side = _side_of_approach(env, body)
 
     def fingers_along_x() -> float:
-        angle = _turn_about_tool(env, env.robot.tcp_pose()[1][:, 0], np.array([1.0, 0.0, 0.0]))
-        return (angle + np.pi / 2) % np.pi - np.pi / 2  # either way along x will do
+        return _onto_axis(_turn_about_tool(env, env.robot.tcp_pose()[1][:, 0], np.array([1.0, 0.0, 0.0])))
 
     def beside(along: float, height: float | None = None) -> np.ndarray:
         point = _position(env, body) + np.array([0.0, side * along, 0.0])
@@ -234,7 +239,7 @@ def _grasp_and_turn_over(env: TabletopEnv, cup: str) -> Iterator[Reach | Gripper
         if abs(angle) < np.radians(150):
             return angle
         # Either way round: the one that turns the wrist back from its joint limit.
-        return float(-np.sign(env.robot.data.qpos[env.robot.arm_qpos[WRIST_TURN_JOINT]]) * abs(angle))
+        return float(-np.sign(env.joints()[WRIST_TURN_JOINT]) * abs(angle))
 
     yield Turn(rest_of_half_turn)
 
@@ -268,8 +273,7 @@ def _turn_across(env: TabletopEnv, sheet: str) -> float:
     """Gripper rotation that brings the fingers' opening axis onto the sheet's thin axis (either way)."""
     opening, thin = env.robot.tcp_pose()[1][:2, 0], env.robot.body_pose(sheet)[1][:2, 0]
     angle = float(np.arctan2(opening[0] * thin[1] - opening[1] * thin[0], opening @ thin))
-    angle = (angle + np.pi / 2) % np.pi - np.pi / 2  # either direction of the thin axis will do
-    return -angle  # positive gripper rotation turns the tool clockwise seen from above
+    return -_onto_axis(angle)  # positive gripper rotation turns the tool clockwise seen from above
 
 
 def _pull_out(env: TabletopEnv, sheet: str) -> Iterator[Reach | Gripper | Turn]:
