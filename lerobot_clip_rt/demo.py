@@ -10,9 +10,10 @@
    of the 58 primitive embeddings (``clip-rt-plot``).
 
 Every stage leaves a ``.done`` marker; a rerun reuses finished stages unless ``--redo=true``.
-Ablations run through flags on the same data and budget: ``--methods='[clip_rt,passive,action,zero]'``
+Ablations run through flags on the same data and budget: ``--methods='[clip_rt,passive,action,zero,clip_rt_plus]'``
 (CLIP-RT-Passive: no STA data; CLIP-RT-Action: primitives as action tokens; CLIP-RT-Zero: no
-in-domain fine-tuning), ``--few_shot='[1,5,10]'`` (demos per task) and ``--single_task=true`` (one
+in-domain fine-tuning; CLIP-RT+: the action-chunk decoder regressing the recorded actions with L1,
+from ``configs/demo_tabletop_plus.json``), ``--few_shot='[1,5,10]'`` (demos per task) and ``--single_task=true`` (one
 policy per task). ``--pretrained=<checkpoint>`` (from ``clip-rt-pretrain``) makes every training
 run fine-tune that checkpoint, and Zero evaluate it as is; without it Zero is the tiny
 backbone's random initialisation.
@@ -47,7 +48,7 @@ from lerobot_clip_rt.envs.tasks import expand_task_sets
 from lerobot_clip_rt.errors import ConfigError, parse_config
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
-METHODS = ("clip_rt", "passive", "action", "zero")
+METHODS = ("clip_rt", "passive", "action", "zero", "clip_rt_plus")
 EVAL_SEED = 1_000_000
 """Evaluation episodes use seeds from EVAL_SEED + seed: scripted teleop draws its scenes from
 seeds below 100,000 x (seed + 1), so no evaluated scene was ever a training scene."""
@@ -77,6 +78,8 @@ class DemoConfig:
     single_task: bool = False
     # lerobot-train JSON config (policy, optimiser, steps, batch).
     train_config: Path = CONFIG_DIR / "demo_tabletop.json"
+    # The same for the clip_rt_plus method (the same steps and batch as train_config's by default).
+    plus_train_config: Path = CONFIG_DIR / "demo_tabletop_plus.json"
     # Training steps; None uses the train config's.
     steps: int | None = None
     # lerobot-eval episodes per task and method, on unseen scene seeds.
@@ -100,6 +103,8 @@ class DemoConfig:
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown:
             raise ConfigError(f"unknown methods {unknown}; choose from {', '.join(METHODS)}")
+        if self.pretrained is not None and "clip_rt_plus" in self.methods:
+            raise ConfigError("--pretrained is a CLIP-RT checkpoint; clip_rt_plus cannot fine-tune it (--policy.path)")
 
 
 class Stages:
@@ -200,6 +205,9 @@ def run_demo(config: DemoConfig) -> dict:
         runs[f"clip_rt_{shots}shot"] = (dataset(f"fewshot_{shots}", [view / "teleop", view / "sta"]), {})
 
     def train(name: str, data: Path, overrides: dict | None = None) -> Path:
+        if name == "clip_rt_plus":
+            return train_stage(stages, name, data, config.plus_train_config, config.steps, config.seed,
+                               title="4/6 lerobot-train")  # fmt: skip
         return train_stage(stages, name, data, config.train_config, config.steps, config.seed, config.pretrained,
                            overrides, title="4/6 lerobot-train")  # fmt: skip
 

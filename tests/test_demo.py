@@ -43,10 +43,14 @@ def test_demo_ablation_flags_run_on_the_same_data(tmp_path):
     (tmp_path / "train.json").write_text(json.dumps(train_config))
     config = DemoConfig(
         output=tmp_path / "demo", tasks=["point"], demos_per_task=2, sta_per_demo=1, steps=1, eval_episodes=1,
-        methods=["passive", "action"], few_shot=[1], single_task=True, train_config=tmp_path / "train.json",
+        methods=["passive", "action", "clip_rt_plus"], few_shot=[1], single_task=True,
+        train_config=tmp_path / "train.json", plus_train_config=tmp_path / "plus.json",
     )  # fmt: skip
+    plus_config = json.loads((CONFIGS / "demo_tabletop_plus.json").read_text())
+    plus_config.update(batch_size=4, log_freq=1, save_freq=1)
+    (tmp_path / "plus.json").write_text(json.dumps(plus_config))
     results = run_demo(config)
-    assert set(results) == {"random", "passive", "action", "clip_rt_1shot", "clip_rt_single"}
+    assert set(results) == {"random", "passive", "action", "clip_rt_plus", "clip_rt_1shot", "clip_rt_single"}
     passive = json.loads((tmp_path / "demo/datasets/passive/lerobot/meta/info.json").read_text())
     full = json.loads((tmp_path / "demo/datasets/full/lerobot/meta/info.json").read_text())
     one_shot = json.loads((tmp_path / "demo/datasets/fewshot_1/lerobot/meta/info.json").read_text())
@@ -56,6 +60,9 @@ def test_demo_ablation_flags_run_on_the_same_data(tmp_path):
         (tmp_path / "demo/train/action/run/checkpoints/last/pretrained_model/config.json").read_text()
     )
     assert action_config["action_representation"] == "tokens"
+    plus_run = tmp_path / "demo/train/clip_rt_plus/run/checkpoints/last/pretrained_model"
+    plus = json.loads((plus_run / "config.json").read_text())
+    assert (plus["type"], plus["chunk_size"], plus["n_action_steps"]) == ("clip_rt_plus", 8, 1)
 
 
 def test_sim_pretraining_feeds_zero_and_few_shot_fine_tuning(tmp_path):
