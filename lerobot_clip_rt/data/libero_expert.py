@@ -54,12 +54,14 @@ TRAVEL_CLEARANCE_M = 0.12
 """How far above the object's top the gripper travels to and from it."""
 DROP_CLEARANCE_M = 0.02
 """How far above the container's top the held object's bottom is when it is let go."""
+GRASP_END_MARGIN_M = 0.02
+"""How close to a long object's end its grasp point may come."""
 ELONGATED = 1.3
 """A footprint this much longer than wide is grasped across its narrow side."""
 FINGER_REACH_M = 0.03
 """How far below an object's top the fingers close on a tall object."""
 REACHED_M = 0.01
-GRASP_HOLD, RELEASE_HOLD = 8, 8
+GRASP_HOLD, RELEASE_HOLD = 8, 15
 """Steps the arm keeps still while the fingers close or open."""
 FINGERS_OPEN_M = 0.07
 """Finger opening (the two finger joints' travel added up) from which the gripper counts as open."""
@@ -100,6 +102,8 @@ class PickPlaceExpert:
         self.waypoint: Waypoint | None = None
         self.held = self.steps_on_waypoint = 0
         self.orientation: Rotation | None = None
+        self.grasp_shift = np.zeros(3)
+        """Offset of the grasp point from the object's centre (along a long object, away from obstacles)."""
 
     # ---------------------------------------------------------------------------- the plan
 
@@ -140,21 +144,37 @@ class PickPlaceExpert:
         if len(horizontal) != 2 or max(size[horizontal]) < ELONGATED * min(size[horizontal]):
             return
         narrow = body[:, min(horizontal, key=lambda axis: size[axis])]
+        long_axis = max(horizontal, key=lambda axis: size[axis])
+        self.grasp_shift = self._clear_end(observation, body[:, long_axis], size[long_axis])
         closing = Rotation.from_quat(observation["robot0_eef_quat"]).as_matrix()[:, 1]
         angle = np.arctan2(closing[0] * narrow[1] - closing[1] * narrow[0], closing[:2] @ narrow[:2])
         angle = (angle + np.pi / 2) % np.pi - np.pi / 2  # either way along the axis will do
         self.orientation = Rotation.from_rotvec([0.0, 0.0, angle]) * self.orientation
 
+    def _clear_end(self, observation: dict, along: np.ndarray, length: float) -> np.ndarray:
+        """Where along a long object to grasp it: the point farthest from taller neighbours, which
+        the wide hand would land on (at most ``length / 2 - GRASP_END_MARGIN_M`` off its centre)."""
+        centre = np.asarray(observation[f"{self.target}_pos"])
+        top = self._top(observation, self.target)
+        others = [name for name in self.env.env.objects_dict if name not in (self.target, self.container)]
+        taller = [np.asarray(observation[f"{n}_pos"])[:2] for n in others if self._top(observation, n) > top + 0.02]
+        reach = max(0.0, length / 2 - GRASP_END_MARGIN_M)
+        if not taller or reach == 0.0:
+            return np.zeros(3)
+        shifts = np.linspace(-reach, reach, 9)
+        clearance = [min(np.linalg.norm(centre[:2] + s * along[:2] - other) for other in taller) for s in shifts]
+        return shifts[int(np.argmax(clearance))] * np.array([along[0], along[1], 0.0])
+
     def _above_object(self, observation: dict) -> Waypoint:
         self._turn_to_narrow_side(observation)
-        x, y, _ = observation[f"{self.target}_pos"]
+        x, y, _ = observation[f"{self.target}_pos"] + self.grasp_shift
         return Waypoint(np.array([x, y, self._top(observation, self.target) + TRAVEL_CLEARANCE_M]) + self._aim(0.003),
                         GRIPPER_OPEN)  # fmt: skip
 
     def _down_to_grasp(self, observation: dict) -> Waypoint:
         """Around the object's middle, or just below the top of a tall one (the fingers are short)."""
         low, high = self._extent(self.target)
-        x, y, _ = observation[f"{self.target}_pos"]
+        x, y, _ = observation[f"{self.target}_pos"] + self.grasp_shift
         z = max((low[2] + high[2]) / 2, high[2] - FINGER_REACH_M)
         return Waypoint(np.array([x, y, z]) + self._aim(0.002), GRIPPER_OPEN, tolerance=0.006)
 
