@@ -58,7 +58,7 @@ GRASP_END_MARGIN_M = 0.02
 """How close to a long object's end its grasp point may come."""
 ELONGATED = 1.3
 """A footprint this much longer than wide is grasped across its narrow side."""
-FINGER_REACH_M = 0.03
+FINGER_REACH_M = 0.02
 """How far below an object's top the fingers close on a tall object."""
 REACHED_M = 0.01
 GRASP_HOLD, RELEASE_HOLD = 8, 15
