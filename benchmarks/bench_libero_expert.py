@@ -16,14 +16,12 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 
-from lerobot_clip_rt.data.libero_expert import SUITES, demonstrate
-from lerobot_clip_rt.envs.libero_setup import ensure_libero_init_states
+from lerobot_clip_rt.data.libero_expert import SUITES, demonstrate, make_task_env
 
 
 def main() -> None:
@@ -34,20 +32,12 @@ def main() -> None:
     parser.add_argument("--max_steps", type=int, default=280)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    ensure_libero_init_states()
-    from lerobot.envs.libero import get_task_init_states
-    from libero.libero import benchmark, get_libero_path
-    from libero.libero.envs import OffScreenRenderEnv
+    from libero.libero import benchmark
 
-    suite = benchmark.get_benchmark_dict()[args.suite]()
     rows = []
-    for task_id in args.task_ids or range(suite.n_tasks):
-        task = suite.get_task(task_id)
-        bddl = Path(get_libero_path("bddl_files")) / task.problem_folder / task.bddl_file
-        env = OffScreenRenderEnv(bddl_file_name=str(bddl), use_camera_obs=False, has_offscreen_renderer=False)
-        env.seed(args.seed)
-        env.reset()
-        init_states = get_task_init_states(suite, task_id)
+    for task_id in args.task_ids or range(benchmark.get_benchmark_dict()[args.suite]().n_tasks):
+        task_env = make_task_env(args.suite, task_id, image_size=None, seed=args.seed)
+        task, env, init_states = task_env.task, task_env.env, task_env.init_states
         start, solved, failures = time.perf_counter(), 0, []
         target = env.obj_of_interest[0]
         for episode in range(args.episodes):

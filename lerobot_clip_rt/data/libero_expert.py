@@ -42,11 +42,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
+from lerobot_clip_rt.converters.libero import OSC_MAX_ROTATION_RAD, OSC_MAX_TRANSLATION_M
 from lerobot_clip_rt.envs.libero_setup import ensure_libero_init_states
 from lerobot_clip_rt.errors import ConfigError, parse_config
 
-OSC_MAX_TRANSLATION_M, OSC_MAX_ROTATION_RAD = 0.05, 0.5
-"""What robosuite's OSC_POSE controller makes of an action of 1: the per-step target offset."""
 GRIPPER_OPEN, GRIPPER_CLOSE = -1.0, 1.0
 WAIT_STEPS = 10
 """No-op steps before the expert starts, as LIBERO's evaluation settles the scene (``num_steps_wait``)."""
@@ -128,7 +127,7 @@ class PickPlaceExpert:
             low, high = np.minimum(low, centre - half), np.maximum(high, centre + half)
         return low, high
 
-    def _top(self, observation: dict, name: str) -> float:
+    def _top(self, name: str) -> float:
         return float(self._extent(name)[1][2])
 
     def _aim(self, spread_m: float) -> np.ndarray:
@@ -155,9 +154,9 @@ class PickPlaceExpert:
         """Where along a long object to grasp it: the point farthest from taller neighbours, which
         the wide hand would land on (at most ``length / 2 - GRASP_END_MARGIN_M`` off its centre)."""
         centre = np.asarray(observation[f"{self.target}_pos"])
-        top = self._top(observation, self.target)
+        top = self._top(self.target)
         others = [name for name in self.env.env.objects_dict if name not in (self.target, self.container)]
-        taller = [np.asarray(observation[f"{n}_pos"])[:2] for n in others if self._top(observation, n) > top + 0.02]
+        taller = [np.asarray(observation[f"{n}_pos"])[:2] for n in others if self._top(n) > top + 0.02]
         reach = max(0.0, length / 2 - GRASP_END_MARGIN_M)
         if not taller or reach == 0.0:
             return np.zeros(3)
@@ -168,7 +167,7 @@ class PickPlaceExpert:
     def _above_object(self, observation: dict) -> Waypoint:
         self._turn_to_narrow_side(observation)
         x, y, _ = observation[f"{self.target}_pos"] + self.grasp_shift
-        return Waypoint(np.array([x, y, self._top(observation, self.target) + TRAVEL_CLEARANCE_M]) + self._aim(0.003),
+        return Waypoint(np.array([x, y, self._top(self.target) + TRAVEL_CLEARANCE_M]) + self._aim(0.003),
                         GRIPPER_OPEN)  # fmt: skip
 
     def _down_to_grasp(self, observation: dict) -> Waypoint:
@@ -183,12 +182,12 @@ class PickPlaceExpert:
 
     def _lift(self, observation: dict) -> Waypoint:
         x, y, _ = observation["robot0_eef_pos"]
-        return Waypoint(np.array([x, y, self._top(observation, self.target) + TRAVEL_CLEARANCE_M]), GRIPPER_CLOSE)
+        return Waypoint(np.array([x, y, self._top(self.target) + TRAVEL_CLEARANCE_M]), GRIPPER_CLOSE)
 
     def _above_container(self, observation: dict) -> Waypoint:
         x, y, _ = observation[f"{self.container}_pos"]
         held_above_bottom = observation["robot0_eef_pos"][2] - self._extent(self.target)[0][2]
-        z = self._top(observation, self.container) + DROP_CLEARANCE_M + held_above_bottom
+        z = self._top(self.container) + DROP_CLEARANCE_M + held_above_bottom
         return Waypoint(np.array([x, y, z]) + self._aim(0.006), GRIPPER_CLOSE)
 
     def _release(self, observation: dict) -> Waypoint:
@@ -368,33 +367,56 @@ def _file_attributes(env, bddl_file: Path, image_size: int) -> dict:
     }
 
 
-def collect_task(config: LiberoDemosConfig, task_id: int, progress: tqdm) -> dict:
-    """Demonstrations of one task into ``<task name>_demo.hdf5``; returns its counts."""
+@dataclass
+class TaskEnv:
+    """One LIBERO task's env, ready for ``demonstrate``, with the suite's init states for it."""
+
+    task: object
+    env: object
+    init_states: np.ndarray
+    bddl_file: Path
+
+
+def make_task_env(suite_name: str, task_id: int, image_size: int | None, seed: int) -> TaskEnv:
+    """The task's LIBERO env with two ``image_size`` cameras, or none (``None``: physics only,
+    about ten times faster on a CPU, for measuring success)."""
     from lerobot.envs.libero import get_task_init_states
     from libero.libero import benchmark, get_libero_path
     from libero.libero.envs import OffScreenRenderEnv
 
-    suite = benchmark.get_benchmark_dict()[config.suite]()
+    ensure_libero_init_states()
+    suite = benchmark.get_benchmark_dict()[suite_name]()
     task = suite.get_task(task_id)
+    bddl_file = Path(get_libero_path("bddl_files")) / task.problem_folder / task.bddl_file
+    cameras = (dict(camera_heights=image_size, camera_widths=image_size) if image_size is not None
+               else dict(use_camera_obs=False, has_offscreen_renderer=False))  # fmt: skip
+    env = OffScreenRenderEnv(bddl_file_name=str(bddl_file), **cameras)
+    env.seed(seed)
+    env.reset()
+    return TaskEnv(task, env, get_task_init_states(suite, task_id), bddl_file)
+
+
+def collect_task(config: LiberoDemosConfig, task_id: int, progress: tqdm) -> dict:
+    """Demonstrations of one task into ``<task name>_demo.hdf5``; returns its counts."""
+    from libero.libero import benchmark
+
+    task = benchmark.get_benchmark_dict()[config.suite]().get_task(task_id)
     final = config.output / f"{task.name}_demo.hdf5"
     partial = final.with_name(final.name + ".partial")
     report = {"task_id": task_id, "task": task.language, "file": str(final), "attempts": 0, "demos": 0}
     if final.is_file():
         with h5py.File(final, "r") as handle:
-            report["demos"] = int(handle["data"].attrs["num_demos"])
+            attributes = handle["data"].attrs
+            report.update(demos=int(attributes["num_demos"]), attempts=int(attributes["attempts"]))
         progress.update(report["demos"])
         return report | {"reused": True}
-    init_states = get_task_init_states(suite, task_id)
-    bddl_file = Path(get_libero_path("bddl_files")) / task.problem_folder / task.bddl_file
-    env = OffScreenRenderEnv(bddl_file_name=str(bddl_file), camera_heights=config.image_size,
-                             camera_widths=config.image_size)  # fmt: skip
-    env.seed(config.seed)
-    env.reset()
+    task_env = make_task_env(config.suite, task_id, config.image_size, config.seed)
+    env, init_states = task_env.env, task_env.init_states
     config.output.mkdir(parents=True, exist_ok=True)
     with h5py.File(partial, "a") as handle:
         data = handle.require_group("data")
         if "env_name" not in data.attrs:
-            data.attrs.update(_file_attributes(env, bddl_file, config.image_size))
+            data.attrs.update(_file_attributes(env, task_env.bddl_file, config.image_size))
         done = int(data.attrs.get("num_demos", 0))
         attempts = int(data.attrs.get("attempts", done))
         progress.update(done)
