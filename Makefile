@@ -2,7 +2,7 @@
 export MUJOCO_GL ?= egl
 export HF_HUB_OFFLINE ?= 1
 
-.PHONY: demo test lint bench bench-learning bench-oxe
+.PHONY: demo test lint bench bench-learning bench-oxe bench-libero
 
 .venv/.installed: pyproject.toml scripts/bootstrap.sh
 	./scripts/bootstrap.sh
@@ -25,6 +25,10 @@ bench: .venv/.installed
 # CIL against a cross-entropy classifier on the same tower (about 25 minutes on 2 cores)
 bench-learning: .venv/.installed
 	.venv/bin/python benchmarks/bench_learning.py
+
+# CLIP-RT+ on LIBERO end to end: scripted demos, conversion, lerobot-train, lerobot-eval (see benchmarks/README.md)
+bench-libero: .venv/.installed
+	.venv/bin/python benchmarks/bench_libero.py
 
 # TensorFlow lives only in the benchmark's own environment, for the comparison
 benchmarks/.tf-venv/bin/python:

@@ -5,14 +5,16 @@ so a step costs only the model), then prints how much its first predicted action
 training frames (zero: the output ignores its input) and its success on unseen scenes, rolled
 out through the sim's own loop (``count_successes``) for each ``--eval_n`` actions per chunk.
 
-Variables: ``--init`` loads the backbone from a CLIP-RT checkpoint (features trained with CIL,
-as the paper's CLIP-RT+ starts from CLIP-RT); ``--freeze`` trains the decoder only;
-``--decoder=mlp_head`` replaces the transformer by the paper's MLP-ResNet head reading the two
-embeddings through one linear map per chunk step (the control); ``--loss=mse`` for L1.
+Variables: ``--init`` starts the backbone from a CLIP-RT checkpoint (features trained with CIL,
+as the paper's CLIP-RT+ starts from CLIP-RT; ``--policy.clip_pretrained``); ``--freeze`` trains
+the decoder only (``freeze_backbone``); ``--decoder_layers=0`` replaces the transformer by one
+linear map from the two embeddings into the paper's MLP-ResNet head; ``--gripper_state``
+regresses the gripper's state instead of its command (``regress_gripper_state``); ``--loss=mse``
+for L1.
 
 Run: ``.venv/bin/python benchmarks/probe_clip_rt_plus.py outputs/demo/datasets/full/lerobot
-[--init outputs/demo/train/clip_rt/run/checkpoints/last/pretrained_model --freeze] [--decoder mlp_head]``
-(about 1-2 minutes per 1,000 steps on 2 cores, plus the rollouts).
+[--init outputs/demo/train/clip_rt/run/checkpoints/last/pretrained_model --freeze] [--decoder_layers 0]
+[--gripper_state]`` (about 1-2 minutes per 1,000 steps on 2 cores, plus the rollouts).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import torch
 import torch.nn.functional as F
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from safetensors.torch import load_file
+from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor, nn
 from tqdm import tqdm
 
@@ -40,34 +42,24 @@ from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
 from lerobot_clip_rt.policies.clip_rt_plus.modeling_clip_rt_plus import ClipRTPlusPolicy
 from lerobot_clip_rt.policies.common.processor_clip_backbone import clip_image_step
 from lerobot_clip_rt.supervision import IMAGE_KEY, TASK_KEY
-
-
-class LinearHeadDecoder(nn.Module):
-    """The control: the paper's MLP-ResNet head on ``Linear([image, instruction])``, one input per step."""
-
-    def __init__(self, head: nn.Module, embed_dim: int, chunk_size: int, head_input: int):
-        super().__init__()
-        self.chunk_size, self.head_input, self.head = chunk_size, head_input, head
-        self.input = nn.Linear(2 * embed_dim, chunk_size * head_input)
-
-    def forward(self, image: Tensor, instruction: Tensor) -> Tensor:
-        features = self.input(torch.cat([image, instruction], dim=-1) * image.shape[-1] ** 0.5)
-        return self.head(features.reshape(len(image), self.chunk_size, self.head_input))
+from lerobot_clip_rt.vocabulary import gripper_states_after
 
 
 def load_frames(root: Path, chunk_size: int) -> dict:
-    """uint8 images, instructions, action chunks and their padding masks of every frame."""
+    """uint8 images, instructions, states, action chunks and their padding masks of every frame."""
     meta = LeRobotDataset("local/probe", root=root).meta
     dataset = LeRobotDataset("local/probe", root=root,
                              delta_timestamps={"action": [i / meta.fps for i in range(chunk_size)]})  # fmt: skip
-    images, tasks, actions, pads = [], [], [], []
+    images, tasks, states, actions, pads = [], [], [], [], []
     for i in tqdm(range(len(dataset)), desc="frames"):
         item = dataset[i]
         images.append((item[IMAGE_KEY] * 255).round().to(torch.uint8))
         tasks.append(item[TASK_KEY])
-        actions.append(item["action"])
+        states.append(item[OBS_STATE])
+        actions.append(item[ACTION])
         pads.append(item["action_is_pad"])
-    return {"images": torch.stack(images), "tasks": tasks, "actions": torch.stack(actions), "pads": torch.stack(pads)}
+    return {"images": torch.stack(images), "tasks": tasks, "states": torch.stack(states),
+            "actions": torch.stack(actions), "pads": torch.stack(pads)}  # fmt: skip
 
 
 def main() -> None:
@@ -77,7 +69,8 @@ def main() -> None:
     parser.add_argument("--batch_size", type=int, default=32)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--chunk_size", type=int, default=8)
-    parser.add_argument("--decoder", choices=["transformer", "mlp_head"], default="transformer")
+    parser.add_argument("--decoder_layers", type=int, help="default: the text tower's depth; 0: no transformer")
+    parser.add_argument("--gripper_state", action="store_true", help="regress the gripper's state, not its command")
     parser.add_argument("--loss", choices=["l1", "mse"], default="l1")
     parser.add_argument("--init", type=Path, help="a CLIP-RT pretrained_model folder whose backbone to start from")
     parser.add_argument("--freeze", action="store_true", help="train the decoder only")
@@ -92,21 +85,18 @@ def main() -> None:
     frames = load_frames(args.dataset, args.chunk_size)
     size = frames["images"].shape[-1]
     config = ClipRTPlusConfig(
-        clip_model="clip-rt-tiny", clip_pretrained=None, device="cpu", freeze_token_embedding=True,
-        chunk_size=args.chunk_size, n_action_steps=1,
-        input_features={IMAGE_KEY: PolicyFeature(FeatureType.VISUAL, (3, size, size))},
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (frames["actions"].shape[-1],))},
+        clip_model="clip-rt-tiny", clip_pretrained=str(args.init) if args.init else None, device="cpu",
+        freeze_token_embedding=True, freeze_backbone=args.freeze, decoder_layers=args.decoder_layers,
+        regress_gripper_state=args.gripper_state, chunk_size=args.chunk_size, n_action_steps=1,
+        input_features={IMAGE_KEY: PolicyFeature(FeatureType.VISUAL, (3, size, size)),
+                        OBS_STATE: PolicyFeature(FeatureType.STATE, tuple(frames["states"].shape[1:]))},
+        output_features={ACTION: PolicyFeature(FeatureType.ACTION, (frames["actions"].shape[-1],))},
     )  # fmt: skip
     policy = ClipRTPlusPolicy(config)
-    if args.init:
-        weights = load_file(args.init / "model.safetensors")
-        policy.backbone.load_state_dict({k.removeprefix("backbone."): v for k, v in weights.items()
-                                         if k.startswith("backbone.")})  # fmt: skip
-    if args.freeze:
-        policy.backbone.requires_grad_(False)
-    if args.decoder == "mlp_head":
-        head_input = policy.decoder.head[1].in_features
-        policy.decoder = LinearHeadDecoder(policy.decoder.head, policy.backbone.embed_dim, args.chunk_size, head_input)
+    targets = frames["actions"]
+    if args.gripper_state:  # what ClipRTPlusPolicy.forward regresses
+        targets = targets.clone()
+        targets[..., -1] = gripper_states_after(targets[..., -1], frames["states"][:, -1])
     image_step = clip_image_step(config)
 
     def preprocess(images: Tensor) -> Tensor:
@@ -126,7 +116,7 @@ def main() -> None:
         batch = {IMAGE_KEY: preprocess(frames["images"][rows]), TASK_KEY: [frames["tasks"][i] for i in rows]}
         predicted = policy._chunk(batch, for_loss=True)
         valid = ~frames["pads"][rows][..., None].expand_as(predicted)
-        error = (predicted - frames["actions"][rows])[valid]
+        error = (predicted - targets[rows])[valid]
         loss = error.abs().mean() if args.loss == "l1" else error.pow(2).mean()
         optimizer.zero_grad()
         loss.backward()
@@ -141,7 +131,7 @@ def main() -> None:
         batch = {IMAGE_KEY: preprocess(frames["images"][rows]), TASK_KEY: [frames["tasks"][i] for i in rows]}
         first = policy.predict_action_chunk(batch)[:, 0]
         spread = first.std(dim=0).mean().item()
-        l1 = F.l1_loss(first, frames["actions"][rows, 0]).item()
+        l1 = F.l1_loss(first, targets[rows, 0]).item()
     print(f"{vars(args)}")
     print(f"train {train_s:.0f} s, final loss {loss.item():.4f}; first action on 64 training frames: "
           f"spread (std across frames, mean over dims) {spread:.4f}, L1 to the recorded action {l1:.4f}")  # fmt: skip

@@ -3,7 +3,9 @@
 Models come from open_clip's own factory and configs: a model name plus a pretrained tag
 (``ViT-H-14-378-quickgelu`` / ``dfn5b`` in the paper), or a model name plus a local checkpoint
 file, such as the authors' open_clip-format ``.pt`` files (read with ``weights_only=True``,
-so no arbitrary object is unpickled; a DDP ``module.`` prefix is stripped by open_clip).
+so no arbitrary object is unpickled; a DDP ``module.`` prefix is stripped by open_clip), or a
+CLIP-RT / CLIP-RT+ ``pretrained_model`` folder saved by LeRobot, whose backbone is taken (how
+CLIP-RT+ starts from a trained CLIP-RT, as in the paper).
 This package registers one extra architecture with open_clip, ``clip-rt-tiny``, which has no
 pretrained weights and trains on a CPU in minutes.
 """
@@ -18,7 +20,9 @@ from pathlib import Path
 import open_clip
 import torch
 import torch.nn.functional as F
+from huggingface_hub.constants import SAFETENSORS_SINGLE_FILE
 from open_clip.transform import PreprocessCfg, merge_preprocess_dict
+from safetensors.torch import load_file
 from torch import Tensor, nn
 
 from lerobot_clip_rt.errors import ConfigError
@@ -28,12 +32,24 @@ DEFAULT_INSTRUCTION_PROMPT = "what motion should the robot arm perform to comple
 
 open_clip.add_model_config(Path(__file__).parent / "model_configs")
 
+BACKBONE_PREFIX = "backbone.clip."
+"""Prefix of the open_clip model's weights in a CLIP-RT / CLIP-RT+ policy's model.safetensors."""
+
+
+def _is_policy_folder(pretrained: str) -> bool:
+    return (Path(pretrained) / SAFETENSORS_SINGLE_FILE).is_file()
+
+
+def _is_local(pretrained: str) -> bool:
+    return Path(pretrained).is_file() or _is_policy_folder(pretrained)
+
 
 def resolve_pretrained(model_name: str, pretrained: str | None) -> str | None:
     """Normalise the ``pretrained`` setting: None for random init.
 
     A model open_clip knows no weights for (such as ``clip-rt-tiny``) starts from random init
-    whatever tag is given, with a warning, unless ``pretrained`` is an existing checkpoint file.
+    whatever tag is given, with a warning, unless ``pretrained`` is an existing checkpoint file
+    or policy folder.
     Tags and paths are otherwise checked by open_clip when the weights are loaded, so a saved
     config stays loadable on a machine that lacks the original checkpoint.
     """
@@ -43,7 +59,7 @@ def resolve_pretrained(model_name: str, pretrained: str | None) -> str | None:
         raise ConfigError(f"unknown open_clip model '{model_name}' (--policy.clip_model); {hint}")
     if not pretrained or pretrained.lower() == "none":
         return None
-    if not open_clip.list_pretrained_tags_by_model(model_name) and not Path(pretrained).is_file():
+    if not open_clip.list_pretrained_tags_by_model(model_name) and not _is_local(pretrained):
         logging.warning(
             "open_clip model '%s' has no pretrained weights; ignoring '%s' (random init)", model_name, pretrained
         )
@@ -55,7 +71,7 @@ def image_preprocess_config(model_name: str, pretrained: str | None) -> Preproce
     """open_clip's image preprocessing for this model and weights (size, mean, std, resize)."""
     size = open_clip.get_model_config(model_name)["vision_cfg"]["image_size"]
     cfg = {"size": size}
-    if pretrained and not Path(pretrained).is_file():
+    if pretrained and not _is_local(pretrained):
         cfg.update(open_clip.get_pretrained_cfg(model_name, pretrained))
     return PreprocessCfg(**merge_preprocess_dict(PreprocessCfg(), cfg))
 
@@ -79,7 +95,11 @@ class ClipBackbone(nn.Module):
         super().__init__()
         # Only an explicit bias overrides the model config's (clip-rt-tiny's JSON sets one).
         bias = {} if logit_bias_init is None else {"init_logit_bias": logit_bias_init}
+        from_policy = load_weights and pretrained is not None and _is_policy_folder(pretrained)
+        load_weights = load_weights and not from_policy
         self.clip = open_clip.create_model(model_name, pretrained=pretrained if load_weights else None, **bias)
+        if from_policy:
+            self._load_policy_backbone(Path(pretrained))
         if logit_bias_init is not None:  # open_clip zero-fills a bias a CLIP checkpoint lacks
             with torch.no_grad():
                 self.clip.logit_bias.fill_(logit_bias_init)
@@ -96,6 +116,18 @@ class ClipBackbone(nn.Module):
             and self.clip.attn_mask is not None
         )
         self.register_load_state_dict_post_hook(lambda module, _keys: module.invalidate_cache())
+
+    def _load_policy_backbone(self, folder: Path) -> None:
+        """The open_clip weights of a saved CLIP-RT / CLIP-RT+ policy (its ``backbone.clip.*`` entries)."""
+        weights = load_file(folder / SAFETENSORS_SINGLE_FILE)
+        clip = {k.removeprefix(BACKBONE_PREFIX): v for k, v in weights.items() if k.startswith(BACKBONE_PREFIX)}
+        if not clip:
+            raise ConfigError(f"{folder / SAFETENSORS_SINGLE_FILE} holds no '{BACKBONE_PREFIX}*' weights: "
+                              "not a CLIP-RT or CLIP-RT+ checkpoint")  # fmt: skip
+        try:
+            self.clip.load_state_dict(clip)
+        except RuntimeError as error:
+            raise ConfigError(f"the backbone in {folder} does not fit this clip_model: {error}") from error
 
     @property
     def embed_dim(self) -> int:

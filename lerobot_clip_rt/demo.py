@@ -12,11 +12,12 @@
 Every stage leaves a ``.done`` marker; a rerun reuses finished stages unless ``--redo=true``.
 Ablations run through flags on the same data and budget: ``--methods='[clip_rt,passive,action,zero,clip_rt_plus]'``
 (CLIP-RT-Passive: no STA data; CLIP-RT-Action: primitives as action tokens; CLIP-RT-Zero: no
-in-domain fine-tuning; CLIP-RT+: the action-chunk decoder regressing the recorded actions with L1,
-from ``configs/demo_tabletop_plus.json``), ``--few_shot='[1,5,10]'`` (demos per task) and ``--single_task=true`` (one
-policy per task). ``--pretrained=<checkpoint>`` (from ``clip-rt-pretrain``) makes every training
-run fine-tune that checkpoint, and Zero evaluate it as is; without it Zero is the tiny
-backbone's random initialisation.
+in-domain fine-tuning; CLIP-RT+: the demo's trained CLIP-RT plus the action-chunk decoder,
+regressing the recorded actions with L1, from ``configs/demo_tabletop_plus.json``),
+``--few_shot='[1,5,10]'`` (demos per task) and ``--single_task=true`` (one policy per task).
+``--pretrained=<checkpoint>`` (from ``clip-rt-pretrain``) makes every CLIP-RT training run
+fine-tune that checkpoint, and Zero evaluate it as is; without it Zero is the tiny backbone's
+random initialisation.
 """
 
 from __future__ import annotations
@@ -103,8 +104,6 @@ class DemoConfig:
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown:
             raise ConfigError(f"unknown methods {unknown}; choose from {', '.join(METHODS)}")
-        if self.pretrained is not None and "clip_rt_plus" in self.methods:
-            raise ConfigError("--pretrained is a CLIP-RT checkpoint; clip_rt_plus cannot fine-tune it (--policy.path)")
 
 
 class Stages:
@@ -128,11 +127,11 @@ class Stages:
         return folder
 
 
-def _bin(name: str) -> str:
+def cli_path(name: str) -> str:
     return str(Path(sys.executable).parent / name)
 
 
-def _stream(command: list[str], log: Path, total: int | None, desc: str, extra_env: dict | None = None) -> None:
+def run_cli(command: list[str], log: Path, total: int | None, desc: str, extra_env: dict | None = None) -> None:
     """Run a LeRobot CLI, keep its full output in ``log``, show a progress bar from its step logs."""
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", **(extra_env or {})}
     with log.open("w") as sink, tqdm(total=total, desc=desc, unit="step") as bar:
@@ -205,9 +204,10 @@ def run_demo(config: DemoConfig) -> dict:
         runs[f"clip_rt_{shots}shot"] = (dataset(f"fewshot_{shots}", [view / "teleop", view / "sta"]), {})
 
     def train(name: str, data: Path, overrides: dict | None = None) -> Path:
-        if name == "clip_rt_plus":
+        if name == "clip_rt_plus":  # as in the paper, CLIP-RT+ is a trained CLIP-RT plus the decoder
+            clip_rt = train("clip_rt", full)
             return train_stage(stages, name, data, config.plus_train_config, config.steps, config.seed,
-                               title="4/6 lerobot-train")  # fmt: skip
+                               overrides={"policy.clip_pretrained": clip_rt}, title="4/6 lerobot-train")  # fmt: skip
         return train_stage(stages, name, data, config.train_config, config.steps, config.seed, config.pretrained,
                            overrides, title="4/6 lerobot-train")  # fmt: skip
 
@@ -283,11 +283,11 @@ def train_stage(
 
     def work(folder: Path) -> None:
         command = [
-            _bin("lerobot-train"), f"--config_path={train_config}", *policy, f"--dataset.root={data}",
+            cli_path("lerobot-train"), f"--config_path={train_config}", *policy, f"--dataset.root={data}",
             f"--dataset.repo_id=local/{name}", f"--output_dir={folder / 'run'}", f"--steps={steps}",
             f"--seed={seed}", *(f"--{k}={v}" for k, v in (overrides or {}).items()),
         ]  # fmt: skip
-        _stream(command, folder / "train.log", steps, f"train {name}")
+        run_cli(command, folder / "train.log", steps, f"train {name}")
 
     return (
         stages.run(f"train/{name}", work, title=f"{title} {name}") / "run" / "checkpoints" / "last" / "pretrained_model"
@@ -304,7 +304,7 @@ def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, con
             "--policy.type=clip_rt", "--policy.clip_model=clip-rt-tiny", "--policy.push_to_hub=false",
         ]  # fmt: skip
         command = [
-            _bin("lerobot-eval"), *policy, "--policy.device=cpu", "--env.type=clip_rt_tabletop", f"--env.task={task}",
+            cli_path("lerobot-eval"), *policy, "--policy.device=cpu", "--env.type=clip_rt_tabletop", f"--env.task={task}",
             f"--env.observation_width={config.image_size}", f"--env.observation_height={config.image_size}",
             f"--env.visualization_width={EVAL_VIDEO_SIZE}", f"--env.visualization_height={EVAL_VIDEO_SIZE}",
             *([f"--env.distractors={config.distractors}"] if config.distractors is not None else []),
@@ -313,7 +313,7 @@ def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, con
         ]  # fmt: skip
         # One thread per rollout when several run at once (2 cores oversubscribed slow each other tenfold).
         threads = {"OMP_NUM_THREADS": "1"} if config.workers > 1 else {}
-        _stream(command, folder / "eval.log", None, f"eval {name} on {task}", threads)
+        run_cli(command, folder / "eval.log", None, f"eval {name} on {task}", threads)
         info = json.loads((folder / "run" / "eval_info.json").read_text())
         (folder / "success.txt").write_text(f"{info['overall']['pc_success']}\n")
 

@@ -28,6 +28,7 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
+import torch
 
 # --------------------------------------------------------------------------------------------
 # Supervision types and primitives
@@ -410,12 +411,19 @@ def fold_gripper_rotation(actions8: np.ndarray) -> np.ndarray:
 
 def gripper_commands_to_states(commands: np.ndarray, initial: float = GRIPPER_OPEN) -> np.ndarray:
     """Absolute gripper state (1 open, 0 closed) after each command (-1 keep, 0 close, 1 open)."""
-    states = np.empty(len(commands), dtype=np.float32)
-    state = initial
-    for t, command in enumerate(commands):
-        if command != GRIPPER_KEEP:
-            state = float(command > 0.5)
-        states[t] = state
+    commands = torch.from_numpy(np.asarray(commands, dtype=np.float32))
+    return gripper_states_after(commands, torch.tensor(initial)).numpy()
+
+
+def gripper_states_after(commands: torch.Tensor, before: torch.Tensor) -> torch.Tensor:
+    """(..., T) gripper commands -> the absolute state (1 open, 0 closed) after each of them,
+    starting from the state ``before`` (shape ``...``)."""
+    states = torch.empty_like(commands)
+    state = before.to(commands.dtype)
+    for t in range(commands.shape[-1]):
+        command = commands[..., t]
+        state = torch.where(command == GRIPPER_KEEP, state, (command > 0.5).to(commands.dtype))
+        states[..., t] = state
     return states
 
 

@@ -1,29 +1,49 @@
-"""The embedded default learns: a short CIL run on scripted point demos beats random primitives."""
+"""The embedded default learns: a short CIL run on scripted point demos beats random primitives,
+and CLIP-RT+ on that CLIP-RT's backbone, a short L1 run on the same demos, beats them too."""
 
 from __future__ import annotations
 
+import json
 import random
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 
-from lerobot_clip_rt.data.operator import scripted_frames
+from lerobot_clip_rt.data.operator import ScriptedFrames, scripted_frames
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
 from lerobot_clip_rt.policies.clip_rt import ClipRTConfig, ClipRTPolicy
 from lerobot_clip_rt.policies.clip_rt.processor_clip_rt import make_clip_rt_pre_post_processors
+from lerobot_clip_rt.policies.clip_rt_plus import ClipRTPlusConfig, ClipRTPlusPolicy
 from lerobot_clip_rt.policies.common import ClipImageProcessorStep
 from lerobot_clip_rt.supervision import SupervisionTable
-from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, gripper_commands_to_states
 
 IMAGE_KEY = "observation.images.image"
-DEMOS, STEPS, EPISODES = 60, 450, 20
+DEMOS, STEPS, PLUS_STEPS, EPISODES, CHUNK = 60, 450, 300, 20, 8
 TRAIN_SEED, EVAL_SEED = 1000, 90_000
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+
+pytestmark = pytest.mark.slow  # training runs and rollouts
 
 
-@pytest.mark.slow  # a 450-step training run and 40 rollouts
-def test_clip_rt_tiny_beats_random_primitives_on_point_after_a_short_cil_run():
+@dataclass
+class Trained:
+    env: TabletopEnv
+    frames: ScriptedFrames
+    images: torch.Tensor  # every frame, CLIP-preprocessed
+    preprocess: Callable[[np.ndarray], torch.Tensor]
+    clip_rt: ClipRTPolicy
+    chance: int  # point episodes random primitives solve
+
+
+@pytest.fixture(scope="module")
+def trained() -> Iterator[Trained]:
+    """CLIP-RT after a 450-step CIL run on 60 scripted point demos, and the random baseline."""
     torch.manual_seed(0)
     env = TabletopEnv("point", observation_width=96, observation_height=96, distractors=0)
     frames = scripted_frames(env, DEMOS, TRAIN_SEED)
@@ -59,14 +79,73 @@ def test_clip_rt_tiny_beats_random_primitives_on_point_after_a_short_cil_run():
         optimizer.step()
         scheduler.step()
     policy.eval()
-
-    def clip_rt(observation: dict, instruction: str) -> np.ndarray:
-        batch = {IMAGE_KEY: preprocess(observation["pixels"]["image"][None]), "task": [instruction]}
-        return policy.select_action(batch)[0].numpy()
-
     rng = random.Random(0)
-    learned = count_successes(env, clip_rt, EPISODES, EVAL_SEED)
     env.render_observations = False  # random primitives ignore the image
     chance = count_successes(env, lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))], EPISODES, EVAL_SEED)
+    env.render_observations = True
+    yield Trained(env, frames, images, preprocess, policy, chance)
     env.close()
-    assert learned >= chance + EPISODES // 4, f"CLIP-RT solved {learned}/{EPISODES}, random primitives {chance}"
+
+
+def solved(trained: Trained, policy: ClipRTPolicy | ClipRTPlusPolicy) -> int:
+    def act(observation: dict, instruction: str) -> np.ndarray:
+        batch = {IMAGE_KEY: trained.preprocess(observation["pixels"]["image"][None]), "task": [instruction]}
+        return policy.select_action(batch)[0].numpy()
+
+    return count_successes(trained.env, act, EPISODES, EVAL_SEED)
+
+
+def test_clip_rt_tiny_beats_random_primitives_on_point_after_a_short_cil_run(trained):
+    learned = solved(trained, trained.clip_rt)
+    assert learned >= trained.chance + EPISODES // 4, f"CLIP-RT solved {learned}/{EPISODES}, random {trained.chance}"
+
+
+def chunks(frames: ScriptedFrames) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per frame: the next CHUNK recorded actions of its demo, which of them lie past the demo's
+    end, and the gripper state before the step (1 open), as LeRobot's dataset would give them."""
+    actions = LOOKUP_TABLE[np.asarray(frames.motion_ids)].astype(np.float32)
+    demos = np.asarray(frames.demos)
+    gripper = np.empty(len(demos), dtype=np.float32)
+    for demo in np.unique(demos):
+        rows = np.flatnonzero(demos == demo)
+        gripper[rows] = np.concatenate([[1.0], gripper_commands_to_states(actions[rows, 7])[:-1]])
+    later = np.minimum(np.arange(len(demos))[:, None] + np.arange(CHUNK), len(demos) - 1)
+    pad = demos[later] != demos[:, None]
+    later = np.where(pad, np.arange(len(demos))[:, None], later)
+    return torch.from_numpy(actions[later]), torch.from_numpy(pad), torch.from_numpy(gripper)
+
+
+def test_clip_rt_plus_on_clip_rts_backbone_beats_random_primitives_on_point(trained, tmp_path):
+    """The demo's recipe (configs/demo_tabletop_plus.json) on a CLIP-RT saved as LeRobot saves it."""
+    trained.clip_rt.save_pretrained(tmp_path / "clip_rt")
+    recipe = json.loads((CONFIGS / "demo_tabletop_plus.json").read_text())["policy"]
+    recipe = {k: v for k, v in recipe.items() if k not in ("type", "push_to_hub")}
+    config = ClipRTPlusConfig(
+        **{**recipe, "clip_pretrained": str(tmp_path / "clip_rt"), "scheduler_decay_steps": PLUS_STEPS},
+        input_features={IMAGE_KEY: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 96, 96)),
+                        "observation.state": PolicyFeature(type=FeatureType.STATE, shape=(7,))},
+        output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(8,))},
+    )  # fmt: skip
+    policy = ClipRTPlusPolicy(config)
+    torch.testing.assert_close(policy.backbone.clip.state_dict(), trained.clip_rt.backbone.clip.state_dict())
+    actions, pads, gripper = chunks(trained.frames)
+    optimizer = config.get_optimizer_preset().build(policy.get_optim_params())
+    scheduler = config.get_scheduler_preset().build(optimizer, PLUS_STEPS)
+    generator = torch.Generator().manual_seed(0)
+    policy.train()
+    for _ in range(PLUS_STEPS):
+        index = torch.randint(0, len(actions), (32,), generator=generator)
+        batch = {
+            IMAGE_KEY: trained.images[index], "task": [trained.frames.instructions[i] for i in index],
+            "observation.state": torch.nn.functional.pad(gripper[index, None], (6, 0)),
+            "action": actions[index], "action_is_pad": pads[index],
+        }  # fmt: skip
+        loss, _ = policy.forward(batch)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        scheduler.step()
+    policy.eval()
+    torch.testing.assert_close(policy.backbone.clip.state_dict(), trained.clip_rt.backbone.clip.state_dict())
+    learned = solved(trained, policy)
+    assert learned >= trained.chance + EPISODES // 4, f"CLIP-RT+ solved {learned}/{EPISODES}, random {trained.chance}"

@@ -276,3 +276,33 @@ def test_offline_libero_is_prepared_when_lerobot_first_makes_a_libero_env_not_at
     assert run.stdout.split() == ["False", "None", "True", "egl"]
     exported = sorted((tmp_path / "cache").glob("lerobot_clip_rt/libero_init/*/*.pruned_init"))
     assert exported and f"init_states: {exported[0].parent.parent}" in config.read_text()
+
+
+@pytest.mark.slow  # lerobot-train with its in-training evaluation, once per suite
+@has_fixtures
+@has_libero
+@pytest.mark.parametrize("suite", ["libero_spatial", "libero_object", "libero_goal", "libero_10"])
+def test_papers_libero_recipe_trains_and_evaluates_for_two_steps_with_the_embedded_backbone(tmp_path, suite):
+    """configs/<suite>.json as the README runs it on GPUs, changed only where a CPU must: the
+    embedded backbone, fp32 on the CPU, 2 steps at batch 2 on the fixture, and its in-training
+    evaluation of 1 episode of 2 steps on the suite's first task."""
+    dataset = tmp_path / "libero"
+    convert(LiberoConvertConfig(inputs=[BOWL], output=dataset))
+    recipe = json.loads((CONFIGS / f"{suite}.json").read_text())
+    assert (recipe["env"]["task"], recipe["policy"]["clip_model"]) == (suite, "ViT-H-14-378-quickgelu")
+    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
+    run = subprocess.run(
+        [str(BIN / "lerobot-train"), f"--config_path={CONFIGS / f'{suite}.json'}",
+         "--policy.clip_model=clip-rt-tiny", "--policy.clip_pretrained=null", "--policy.device=cpu",
+         "--policy.use_amp=false", f"--dataset.root={dataset}", "--steps=2", "--batch_size=2", "--num_workers=0",
+         "--save_freq=2", "--env_eval_freq=2", "--eval.n_episodes=1", "--env.task_ids=[0]",
+         "--env.episode_length=2", f"--output_dir={tmp_path / 'train'}"],
+        capture_output=True, text=True, timeout=600, env=env, stdin=subprocess.DEVNULL,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr[-3000:]
+    saved = json.loads((tmp_path / "train" / "checkpoints" / "000002" / "pretrained_model" / "config.json").read_text())
+    kept = {
+        k: v for k, v in recipe["policy"].items() if k not in ("clip_model", "clip_pretrained", "device", "use_amp")
+    }
+    assert {k: saved[k] for k in kept} == kept
+    assert "eval/pc_success" in run.stdout + run.stderr or "Eval" in run.stdout + run.stderr

@@ -242,6 +242,9 @@ class LiberoDemosConfig:
     task_ids: list[int] = field(default_factory=list)
     # Demonstrations per task, from the suite's init states in order (LIBERO stores 50 per task).
     episodes: int = 20
+    # The init state the demonstrations start from. lerobot-eval runs episode i from init state i,
+    # so demonstrations from 25 on leave the scenes of a 20-episode evaluation unseen.
+    first_init_state: int = 0
     # Folder the <task name>_demo.hdf5 files are written to.
     output: Path = Path("outputs/libero_demos")
     # Camera image size (square); LIBERO's own files are recorded at 128.
@@ -254,8 +257,8 @@ class LiberoDemosConfig:
     def __post_init__(self) -> None:
         if self.suite not in SUITES:
             raise ConfigError(f"--suite must be one of {', '.join(SUITES)} (pick-and-place suites), got {self.suite}")
-        if self.episodes < 1 or self.image_size < 16 or self.max_steps < 1:
-            raise ConfigError("--episodes and --max_steps must be >= 1 and --image_size >= 16")
+        if self.episodes < 1 or self.image_size < 16 or self.max_steps < 1 or self.first_init_state < 0:
+            raise ConfigError("--episodes and --max_steps must be >= 1, --image_size >= 16, --first_init_state >= 0")
 
 
 SUITES = ("libero_object", "libero_spatial")
@@ -417,13 +420,18 @@ def collect_task(config: LiberoDemosConfig, task_id: int, progress: tqdm) -> dic
         data = handle.require_group("data")
         if "env_name" not in data.attrs:
             data.attrs.update(_file_attributes(env, task_env.bddl_file, config.image_size))
+        first = int(data.attrs.setdefault("first_init_state", config.first_init_state))
+        if first != config.first_init_state:
+            raise ConfigError(f"{partial} was started from init state {first}, not --first_init_state="
+                              f"{config.first_init_state}: rerun with that, or delete the file")  # fmt: skip
         done = int(data.attrs.get("num_demos", 0))
         attempts = int(data.attrs.get("attempts", done))
         progress.update(done)
-        while done < config.episodes and attempts < len(init_states):
-            rng = np.random.default_rng([config.seed, task_id, attempts])
+        while done < config.episodes and config.first_init_state + attempts < len(init_states):
+            state = config.first_init_state + attempts
+            rng = np.random.default_rng([config.seed, task_id, state])
             recording = Recording()
-            outcome = demonstrate(env, init_states[attempts], rng, config.max_steps, on_step=recording.add)
+            outcome = demonstrate(env, init_states[state], rng, config.max_steps, on_step=recording.add)
             attempts += 1
             if outcome.solved:
                 _write_demo(handle, done, recording, env.sim.model.get_xml())

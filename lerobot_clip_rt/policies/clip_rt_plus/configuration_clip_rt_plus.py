@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from lerobot.configs.policies import PreTrainedConfig
+from lerobot.utils.constants import OBS_STATE
 
 from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.policies.common.configuration_clip_backbone import ClipBackboneConfig
@@ -25,11 +26,24 @@ class ClipRTPlusConfig(ClipBackboneConfig):
     # Actions of each predicted chunk executed before the next query (paper: all 8, open loop).
     n_action_steps: int = 8
     # Decoder shape; None copies the backbone's text tower (the paper: 24 x 1024, 16 heads).
+    # decoder_layers=0: no transformer, the head reads the two embeddings through one linear map.
     decoder_width: int | None = None
     decoder_layers: int | None = None
     decoder_heads: int | None = None
     # Width of the MLP-ResNet head; None: the backbone's embedding width (the paper: 1024).
     head_hidden_dim: int | None = None
+
+    # Train the decoder only, on the backbone's features as they come (for a backbone already
+    # trained with CIL: --policy.clip_pretrained=<a CLIP-RT pretrained_model folder>). The paper
+    # fine-tunes everything.
+    freeze_backbone: bool = False
+    # Regress the gripper's absolute state (1 open, 0 closed) in place of a gripper command in
+    # the action's last entry (the tabletop's -1 keep, 0 close, 1 open), starting from the state
+    # before the step in observation.state's last entry. Under L1 a rare close or open event
+    # regresses to "keep"; the state is dense, and a predicted state is itself a command (0
+    # close, 1 open), so the env takes the prediction as it is. LIBERO's actions hold the
+    # state already (-1 open, +1 close): leave this off there.
+    regress_gripper_state: bool = False
 
     scheduler_warmup_steps: int = 1000
 
@@ -37,6 +51,11 @@ class ClipRTPlusConfig(ClipBackboneConfig):
         super().__post_init__()
         if not 1 <= self.n_action_steps <= self.chunk_size:
             raise ConfigError(f"n_action_steps must be in [1, chunk_size={self.chunk_size}], got {self.n_action_steps}")
+
+    def validate_features(self) -> None:
+        super().validate_features()
+        if self.regress_gripper_state and OBS_STATE not in self.input_features:
+            raise ValueError(f"regress_gripper_state reads the gripper state from '{OBS_STATE}', which the data lacks")
 
     @property
     def action_delta_indices(self) -> list[int]:

@@ -7,12 +7,13 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
-from lerobot.utils.constants import ACTION
+from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
 from lerobot_clip_rt.decoder import ActionDecoder, text_tower_shape
 from lerobot_clip_rt.policies.clip_rt_plus.configuration_clip_rt_plus import ClipRTPlusConfig
 from lerobot_clip_rt.policies.common.modeling_clip_backbone import ClipBackbonePolicy
+from lerobot_clip_rt.vocabulary import gripper_states_after
 
 ACTION_IS_PAD = "action_is_pad"
 
@@ -37,12 +38,21 @@ class ClipRTPlusPolicy(ClipBackbonePolicy):
             chunk_size=config.chunk_size,
             action_dim=config.output_features[ACTION].shape[0],
             width=config.decoder_width or width,
-            layers=config.decoder_layers or layers,
+            layers=layers if config.decoder_layers is None else config.decoder_layers,
             heads=config.decoder_heads or heads,
             quick_gelu=quick_gelu,
             head_hidden_dim=config.head_hidden_dim or self.backbone.embed_dim,
         )
+        if config.freeze_backbone:
+            self.backbone.requires_grad_(False)
         self.reset()
+
+    def train(self, mode: bool = True) -> ClipRTPlusPolicy:
+        """A frozen backbone stays in eval mode (its batch norms keep their statistics)."""
+        super().train(mode)
+        if self.config.freeze_backbone:
+            self.backbone.eval()
+        return self
 
     def reset(self) -> None:
         self._queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
@@ -52,9 +62,13 @@ class ClipRTPlusPolicy(ClipBackbonePolicy):
         return self.decoder(F.normalize(image, dim=-1), F.normalize(instruction, dim=-1))
 
     def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
-        """L1 between the predicted and the dataset's chunk, steps past the episode end masked."""
+        """L1 between the predicted and the dataset's chunk, steps past the episode end masked
+        (the gripper entry as the state it leaves with ``regress_gripper_state``)."""
         predicted = self._chunk(batch, for_loss=True)
         target = batch[ACTION]
+        if self.config.regress_gripper_state:
+            target = target.clone()
+            target[..., -1] = gripper_states_after(target[..., -1], batch[OBS_STATE][:, -1])
         valid = ~batch[ACTION_IS_PAD] if ACTION_IS_PAD in batch else torch.ones(target.shape[:2], dtype=torch.bool)
         valid = valid.to(target.device)[..., None].expand_as(target)
         loss = (predicted - target).abs()[valid].mean()
