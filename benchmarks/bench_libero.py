@@ -55,13 +55,16 @@ def main() -> None:
     single_thread = {"OMP_NUM_THREADS": "1"} if args.workers > 1 else {}
 
     def demos(task_id: int) -> Path:
-        def work(folder: Path) -> None:
-            command = [cli_path("clip-rt-libero-demos"), f"--suite={SUITE}", f"--task_ids=[{task_id}]",
-                       f"--episodes={args.demos}", f"--first_init_state={args.first_init_state}",
-                       f"--image_size={args.image_size}", f"--output={folder}"]  # fmt: skip
-            run_cli(command, folder.parent / f"task_{task_id}.log", None, f"demos task {task_id}", single_thread)
-
-        return stages.run(f"demos/task_{task_id}", work, title=f"1/5 scripted demos, task {task_id}")
+        """The collector resumes by itself (finished task files are kept, a ``.partial`` continues)."""
+        folder = args.output / "demos" / f"task_{task_id}"
+        folder.mkdir(parents=True, exist_ok=True)
+        command = [cli_path("clip-rt-libero-demos"), f"--suite={SUITE}", f"--task_ids=[{task_id}]",
+                   f"--episodes={args.demos}", f"--first_init_state={args.first_init_state}",
+                   f"--image_size={args.image_size}", f"--output={folder}"]  # fmt: skip
+        start = time.perf_counter()
+        run_cli(command, folder.parent / f"task_{task_id}.log", None, f"demos task {task_id}", single_thread)
+        (folder.parent / f"task_{task_id}.seconds").write_text(f"{time.perf_counter() - start:.1f}\n")
+        return folder
 
     with ThreadPoolExecutor(args.workers) as pool:
         demo_folders = list(pool.map(demos, args.task_ids))
@@ -132,8 +135,10 @@ def main() -> None:
         cells = " | ".join(f"{k}/{n}" for k in row.values())
         print(f"| {method} | {cells} | {100 * sum(row.values()) / (n * len(row)):.0f}% |")
     print("\n| stage | seconds |\n|---|---|")
-    for marker in sorted(args.output.glob("**/.done")):
-        print(f"| {marker.parent.relative_to(args.output)} | {float(marker.read_text()):.0f} |")
+    timings = {f"demos/task_{t}": args.output / "demos" / f"task_{t}.seconds" for t in args.task_ids}
+    timings |= {str(m.parent.relative_to(args.output)): m for m in sorted(args.output.glob("**/.done"))}
+    for stage, marker in timings.items():  # a rerun's demos time is that of its resumption
+        print(f"| {stage} | {float(marker.read_text()):.0f} |")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ from lerobot_clip_rt.converters.oxe import OxeConvertConfig, convert
 from lerobot_clip_rt.converters.rlds import RldsDataset
 from lerobot_clip_rt.converters.tfrecord import read_records, write_records
 
-FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "oxe_rlds"
+FIXTURES = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "oxe_rlds"
 
 
 def replicate(source: Path, target: Path, copies: int, shards: int = 4) -> Path:

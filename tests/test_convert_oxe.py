@@ -20,9 +20,8 @@ from lerobot_clip_rt.converters.rlds import RldsDataset
 from lerobot_clip_rt.converters.tfrecord import parse_example, read_records, serialize_example, write_records
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, label_actions_7d, phrase_to_primitive
 
-FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "oxe_rlds"
+FIXTURES = Path(__file__).resolve().parent / "fixtures" / "oxe_rlds"
 NAMES = ("fractal20220817_data", "berkeley_autolab_ur5", "taco_play", "viola", "jaco_play")
-pytestmark = pytest.mark.skipif(not FIXTURES.is_dir(), reason=f"OXE fixtures not found at {FIXTURES}")
 
 
 def folder(name: str) -> Path:
