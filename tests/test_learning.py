@@ -31,6 +31,22 @@ CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 pytestmark = pytest.mark.slow  # training runs and rollouts
 
 
+def fit(policy: ClipRTPolicy | ClipRTPlusPolicy, steps: int, frames: int,
+        batch: Callable[[torch.Tensor], dict]) -> None:  # fmt: skip
+    """``steps`` of the policy's own optimiser, schedule and loss on batches of 32 random frames."""
+    optimizer = policy.config.get_optimizer_preset().build(policy.get_optim_params())
+    scheduler = policy.config.get_scheduler_preset().build(optimizer, steps)
+    generator = torch.Generator().manual_seed(0)
+    policy.train()
+    for _ in range(steps):
+        loss, _ = policy.forward(batch(torch.randint(0, frames, (32,), generator=generator)))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        scheduler.step()
+    policy.eval()
+
+
 @dataclass
 class Trained:
     env: TabletopEnv
@@ -63,22 +79,10 @@ def trained() -> Iterator[Trained]:
 
     images, ids = preprocess(np.stack(frames.images)), np.asarray(frames.motion_ids)
     policy.supervision = SupervisionTable(np.asarray(frames.supervisions, dtype=object), ids)
-    optimizer = config.get_optimizer_preset().build(policy.get_optim_params())
-    scheduler = config.get_scheduler_preset().build(optimizer, STEPS)
-    generator = torch.Generator().manual_seed(0)
-    policy.train()
-    for _ in range(STEPS):
-        index = torch.randint(0, len(ids), (32,), generator=generator)
-        batch = {
-            IMAGE_KEY: images[index], "task": [frames.instructions[i] for i in index],
-            "action": torch.as_tensor(LOOKUP_TABLE[ids[index]]), "index": index,
-        }  # fmt: skip
-        loss, _ = policy.forward(batch)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        scheduler.step()
-    policy.eval()
+    fit(policy, STEPS, len(ids), lambda index: {
+        IMAGE_KEY: images[index], "task": [frames.instructions[i] for i in index],
+        "action": torch.as_tensor(LOOKUP_TABLE[ids[index]]), "index": index,
+    })  # fmt: skip
     rng = random.Random(0)
     env.render_observations = False  # random primitives ignore the image
     chance = count_successes(env, lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))], EPISODES, EVAL_SEED)
@@ -129,23 +133,11 @@ def test_clip_rt_plus_on_clip_rts_backbone_beats_random_primitives_on_point(trai
     policy = ClipRTPlusPolicy(config)
     torch.testing.assert_close(policy.backbone.clip.state_dict(), trained.clip_rt.backbone.clip.state_dict())
     actions, pads, gripper = chunks(trained.frames)
-    optimizer = config.get_optimizer_preset().build(policy.get_optim_params())
-    scheduler = config.get_scheduler_preset().build(optimizer, PLUS_STEPS)
-    generator = torch.Generator().manual_seed(0)
-    policy.train()
-    for _ in range(PLUS_STEPS):
-        index = torch.randint(0, len(actions), (32,), generator=generator)
-        batch = {
-            IMAGE_KEY: trained.images[index], "task": [trained.frames.instructions[i] for i in index],
-            "observation.state": torch.nn.functional.pad(gripper[index, None], (6, 0)),
-            "action": actions[index], "action_is_pad": pads[index],
-        }  # fmt: skip
-        loss, _ = policy.forward(batch)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        scheduler.step()
-    policy.eval()
+    fit(policy, PLUS_STEPS, len(actions), lambda index: {
+        IMAGE_KEY: trained.images[index], "task": [trained.frames.instructions[i] for i in index],
+        "observation.state": torch.nn.functional.pad(gripper[index, None], (6, 0)),
+        "action": actions[index], "action_is_pad": pads[index],
+    })  # fmt: skip
     torch.testing.assert_close(policy.backbone.clip.state_dict(), trained.clip_rt.backbone.clip.state_dict())
     learned = solved(trained, policy)
     assert learned >= trained.chance + EPISODES // 4, f"CLIP-RT+ solved {learned}/{EPISODES}, random {trained.chance}"

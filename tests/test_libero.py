@@ -272,38 +272,6 @@ def test_clip_rt_plus_l1_loss_ignores_steps_past_the_episode_end():
     assert policy.backbone.clip.visual.conv1.weight.grad.abs().sum() > 0  # full fine-tuning
 
 
-@pytest.mark.slow  # lerobot-train / lerobot-eval on LIBERO
-@has_libero
-def test_smoke_convert_train_clip_rt_plus_and_lerobot_eval_libero_offline(tmp_path):
-    dataset, train = tmp_path / "libero", tmp_path / "train"
-    convert(LiberoConvertConfig(inputs=[BOWL], output=dataset))
-    run = subprocess.run(
-        [str(BIN / "lerobot-train"), f"--config_path={CONFIGS / 'libero_spatial.json'}",
-         "--policy.clip_model=clip-rt-tiny", "--policy.clip_pretrained=null", "--policy.device=cpu",
-         "--policy.use_amp=false", "--dataset.repo_id=local/libero", f"--dataset.root={dataset}", "--steps=3",
-         "--batch_size=4", "--num_workers=0", "--save_freq=3", "--env_eval_freq=0", f"--output_dir={train}"],
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
-    assert run.returncode == 0, run.stderr[-3000:]
-    checkpoint = train / "checkpoints" / "000003" / "pretrained_model"
-    assert json.loads((checkpoint / "config.json").read_text())["type"] == "clip_rt_plus"
-    # A machine where LIBERO was never set up: the plugin prepares it when lerobot-eval makes the env.
-    libero_config = tmp_path / "libero_config" / "config.yaml"
-    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "LIBERO_CONFIG_PATH": str(libero_config.parent),
-           "XDG_CACHE_HOME": str(tmp_path / "cache")}  # fmt: skip
-    run = subprocess.run(
-        [str(BIN / "lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=libero", "--env.task=libero_spatial",
-         "--env.task_ids=[2]", "--env.episode_length=10", "--env.observation_height=128",
-         "--env.observation_width=128", "--eval.n_episodes=1", "--eval.batch_size=1", "--policy.device=cpu",
-         f"--output_dir={tmp_path / 'eval'}"],
-        capture_output=True, text=True, timeout=600, env=env, stdin=subprocess.DEVNULL,
-    )  # fmt: skip
-    assert run.returncode == 0, run.stderr[-3000:]
-    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
-    assert info["overall"]["n_episodes"] == 1
-    assert "init_states" in libero_config.read_text()
-
-
 @pytest.mark.slow  # LIBERO
 @has_libero
 def test_offline_libero_is_prepared_when_lerobot_first_makes_a_libero_env_not_at_import(tmp_path):
@@ -324,30 +292,40 @@ def test_offline_libero_is_prepared_when_lerobot_first_makes_a_libero_env_not_at
     assert exported and f"init_states: {exported[0].parent.parent}" in config.read_text()
 
 
-@pytest.mark.slow  # lerobot-train with its in-training evaluation, once per suite
+@pytest.mark.slow  # lerobot-train and lerobot-eval, once per suite
 @has_libero
 @pytest.mark.parametrize("suite", ["libero_spatial", "libero_object", "libero_goal", "libero_10"])
 def test_papers_libero_recipe_trains_and_evaluates_for_two_steps_with_the_embedded_backbone(tmp_path, suite):
-    """configs/<suite>.json as the README runs it on GPUs, changed only where a CPU must: the
-    embedded backbone, fp32 on the CPU, 2 steps at batch 2 on the fixture, and its in-training
-    evaluation of 1 episode of 2 steps on the suite's first task."""
-    dataset = tmp_path / "libero"
+    """The README's lerobot-train (configs/<suite>.json) and lerobot-eval commands as a GPU user runs
+    them, changed only where a CPU must: the embedded backbone in fp32, 2 steps at batch 2 on the
+    fixture, and 1 episode of 2 steps on the suite's first task, on a machine where LIBERO was never
+    set up (the plugin prepares it when LeRobot first makes the env)."""
+    dataset, train = tmp_path / "libero", tmp_path / "train"
     convert(LiberoConvertConfig(inputs=[BOWL], output=dataset))
     recipe = json.loads((CONFIGS / f"{suite}.json").read_text())
     assert (recipe["env"]["task"], recipe["policy"]["clip_model"]) == (suite, "ViT-H-14-378-quickgelu")
-    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
+    libero_config = tmp_path / "libero_config" / "config.yaml"
+    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "LIBERO_CONFIG_PATH": str(libero_config.parent),
+           "XDG_CACHE_HOME": str(tmp_path / "cache")}  # fmt: skip
     run = subprocess.run(
         [str(BIN / "lerobot-train"), f"--config_path={CONFIGS / f'{suite}.json'}",
          "--policy.clip_model=clip-rt-tiny", "--policy.clip_pretrained=null", "--policy.device=cpu",
          "--policy.use_amp=false", f"--dataset.root={dataset}", "--steps=2", "--batch_size=2", "--num_workers=0",
-         "--save_freq=2", "--env_eval_freq=2", "--eval.n_episodes=1", "--env.task_ids=[0]",
-         "--env.episode_length=2", f"--output_dir={tmp_path / 'train'}"],
+         "--save_freq=2", "--env_eval_freq=0", f"--output_dir={train}"],
         capture_output=True, text=True, timeout=600, env=env, stdin=subprocess.DEVNULL,
     )  # fmt: skip
     assert run.returncode == 0, run.stderr[-3000:]
-    saved = json.loads((tmp_path / "train" / "checkpoints" / "000002" / "pretrained_model" / "config.json").read_text())
-    kept = {
-        k: v for k, v in recipe["policy"].items() if k not in ("clip_model", "clip_pretrained", "device", "use_amp")
-    }
+    checkpoint = train / "checkpoints" / "000002" / "pretrained_model"
+    saved = json.loads((checkpoint / "config.json").read_text())
+    cpu_only = ("clip_model", "clip_pretrained", "device", "use_amp")
+    kept = {k: v for k, v in recipe["policy"].items() if k not in cpu_only}
     assert {k: saved[k] for k in kept} == kept
-    assert "eval/pc_success" in run.stdout + run.stderr or "Eval" in run.stdout + run.stderr
+    run = subprocess.run(
+        [str(BIN / "lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=libero", f"--env.task={suite}",
+         "--env.task_ids=[0]", "--env.episode_length=2", "--eval.n_episodes=1", "--eval.batch_size=1",
+         f"--seed={recipe['seed']}", "--policy.device=cpu", f"--output_dir={tmp_path / 'eval'}"],
+        capture_output=True, text=True, timeout=600, env=env, stdin=subprocess.DEVNULL,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert json.loads((tmp_path / "eval" / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
+    assert "init_states" in libero_config.read_text()
