@@ -304,7 +304,8 @@ def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, con
             "--policy.type=clip_rt", "--policy.clip_model=clip-rt-tiny", "--policy.push_to_hub=false",
         ]  # fmt: skip
         command = [
-            cli_path("lerobot-eval"), *policy, "--policy.device=cpu", "--env.type=clip_rt_tabletop", f"--env.task={task}",
+            cli_path("lerobot-eval"), *policy, "--policy.device=cpu", "--env.type=clip_rt_tabletop",
+            f"--env.task={task}",
             f"--env.observation_width={config.image_size}", f"--env.observation_height={config.image_size}",
             f"--env.visualization_width={EVAL_VIDEO_SIZE}", f"--env.visualization_height={EVAL_VIDEO_SIZE}",
             *([f"--env.distractors={config.distractors}"] if config.distractors is not None else []),
