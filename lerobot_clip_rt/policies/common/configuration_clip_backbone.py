@@ -22,7 +22,8 @@ class ClipBackboneConfig(PreTrainedConfig):
     eps 1e-6, weight decay 0.1 except on norms, biases and the logit scale, cosine decay).
     """
 
-    # Backbone: an open_clip model name and a pretrained tag or checkpoint file. The embedded
+    # Backbone: an open_clip model name and a pretrained tag, an open_clip checkpoint file, or a
+    # CLIP-RT / CLIP-RT+ pretrained_model folder whose backbone to start from. The embedded
     # `clip-rt-tiny` has no pretrained weights and is what the demo and the tests use.
     clip_model: str = "ViT-H-14-378-quickgelu"
     clip_pretrained: str | None = "dfn5b"
