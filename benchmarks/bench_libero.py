@@ -31,7 +31,7 @@ import numpy as np
 
 from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.converters.libero import LiberoConvertConfig, convert
-from lerobot_clip_rt.data.libero_expert import GRIPPER_OPEN, WAIT_STEPS, make_task_env
+from lerobot_clip_rt.data.libero_expert import make_task_env, settle
 from lerobot_clip_rt.demo import Stages, cli_path, run_cli, train_stage
 
 SUITE, STEP_LIMIT, EVAL_SEED = "libero_object", 280, 7  # the paper's libero_object limit and seed
@@ -103,10 +103,7 @@ def main() -> None:
             task_env = make_task_env(SUITE, task_id, image_size=None, seed=EVAL_SEED)
             env, rng, solved = task_env.env, np.random.default_rng(EVAL_SEED), 0
             for episode in range(args.episodes):
-                env.reset()
-                env.set_init_state(task_env.init_states[episode])
-                for _ in range(WAIT_STEPS):
-                    env.step(np.array([0, 0, 0, 0, 0, 0, GRIPPER_OPEN]))
+                settle(env, task_env.init_states[episode])
                 for _ in range(args.step_limit):
                     env.step(rng.uniform(-1, 1, 7))
                     if env.check_success():

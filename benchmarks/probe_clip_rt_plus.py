@@ -42,7 +42,6 @@ from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
 from lerobot_clip_rt.policies.clip_rt_plus.modeling_clip_rt_plus import ClipRTPlusPolicy
 from lerobot_clip_rt.policies.common.processor_clip_backbone import clip_image_step
 from lerobot_clip_rt.supervision import IMAGE_KEY, TASK_KEY
-from lerobot_clip_rt.vocabulary import gripper_states_after
 
 
 def load_frames(root: Path, chunk_size: int) -> dict:
@@ -93,10 +92,7 @@ def main() -> None:
         output_features={ACTION: PolicyFeature(FeatureType.ACTION, (frames["actions"].shape[-1],))},
     )  # fmt: skip
     policy = ClipRTPlusPolicy(config)
-    targets = frames["actions"]
-    if args.gripper_state:  # what ClipRTPlusPolicy.forward regresses
-        targets = targets.clone()
-        targets[..., -1] = gripper_states_after(targets[..., -1], frames["states"][:, -1])
+    targets = policy.regression_target({ACTION: frames["actions"], OBS_STATE: frames["states"]})
     image_step = clip_image_step(config)
 
     def preprocess(images: Tensor) -> Tensor:

@@ -303,6 +303,15 @@ class Outcome:
     """The expert's phase when the episode ended (``PickPlaceExpert.phases`` index; its length: done)."""
 
 
+def settle(env, init_state: np.ndarray) -> dict:
+    """Reset to ``init_state`` and let the scene settle as LIBERO's evaluation does; the observation."""
+    env.reset()
+    observation = env.set_init_state(init_state)
+    for _ in range(WAIT_STEPS):
+        observation, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, GRIPPER_OPEN]))
+    return observation
+
+
 def demonstrate(
     env, init_state: np.ndarray, rng: np.random.Generator, max_steps: int,
     on_step: Callable[[dict, np.ndarray, np.ndarray], None] | None = None,
@@ -312,10 +321,7 @@ def demonstrate(
     ``on_step(observation, action, sim_state)`` sees every step, the observation and state
     before the action (a recording); the settling steps are not shown.
     """
-    env.reset()
-    observation = env.set_init_state(init_state)
-    for _ in range(WAIT_STEPS):
-        observation, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, GRIPPER_OPEN]))
+    observation = settle(env, init_state)
     expert = PickPlaceExpert(env, rng)
     for step in range(max_steps):
         action = expert.act(observation)

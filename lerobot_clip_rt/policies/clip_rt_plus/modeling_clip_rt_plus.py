@@ -65,14 +65,19 @@ class ClipRTPlusPolicy(ClipBackbonePolicy):
         """L1 between the predicted and the dataset's chunk, steps past the episode end masked
         (the gripper entry as the state it leaves with ``regress_gripper_state``)."""
         predicted = self._chunk(batch, for_loss=True)
-        target = batch[ACTION]
-        if self.config.regress_gripper_state:
-            target = target.clone()
-            target[..., -1] = gripper_states_after(target[..., -1], batch[OBS_STATE][:, -1])
+        target = self.regression_target(batch)
         valid = ~batch[ACTION_IS_PAD] if ACTION_IS_PAD in batch else torch.ones(target.shape[:2], dtype=torch.bool)
         valid = valid.to(target.device)[..., None].expand_as(target)
         loss = (predicted - target).abs()[valid].mean()
         return loss, {"l1_first_step": (predicted[:, 0] - target[:, 0]).abs().mean().item()}
+
+    def regression_target(self, batch: dict[str, Any]) -> Tensor:
+        """The dataset's action chunks, the gripper entry as the state it leaves with ``regress_gripper_state``."""
+        target = batch[ACTION]
+        if self.config.regress_gripper_state:
+            target = target.clone()
+            target[..., -1] = gripper_states_after(target[..., -1], batch[OBS_STATE][:, -1])
+        return target
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
