@@ -27,7 +27,7 @@ from lerobot_clip_rt.data.episodes import (
     read_episode,
 )
 from lerobot_clip_rt.supervision import IMAGE_KEY, MOTION_ID_KEY, SUPERVISION_FEATURES, SUPERVISION_KEY, TASK_KEY
-from lerobot_clip_rt.vocabulary import MotionVocabulary, gripper_commands_to_states
+from lerobot_clip_rt.vocabulary import MotionVocabulary, gripper_states_before
 
 from .writer import DatasetWriter, OutputConfig, image_feature
 
@@ -75,7 +75,7 @@ def _image(step: Step, size: int | None) -> np.ndarray:
 
 def _frames(steps: list[Step], size: int | None) -> Iterator[dict]:
     actions = np.stack([s.action for s in steps])
-    gripper_before = np.concatenate([[1.0], gripper_commands_to_states(actions[:, 7])[:-1]])
+    gripper_before = gripper_states_before(actions[:, 7])
     motion_ids = MotionVocabulary.default().match_actions(actions)
     for step, gripper, motion_id in zip(steps, gripper_before, motion_ids, strict=True):
         if step.prev_eef_pose.shape != (6,):

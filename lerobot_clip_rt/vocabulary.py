@@ -415,6 +415,11 @@ def gripper_commands_to_states(commands: np.ndarray, initial: float = GRIPPER_OP
     return gripper_states_after(commands, torch.tensor(initial)).numpy()
 
 
+def gripper_states_before(commands: np.ndarray, initial: float = GRIPPER_OPEN) -> np.ndarray:
+    """Absolute gripper state (1 open, 0 closed) before each command: what a recorded frame shows."""
+    return np.concatenate([[initial], gripper_commands_to_states(commands, initial)[:-1]]).astype(np.float32)
+
+
 def gripper_states_after(commands: torch.Tensor, before: torch.Tensor) -> torch.Tensor:
     """(..., T) gripper commands -> the absolute state (1 open, 0 closed) after each of them,
     starting from the state ``before`` (shape ``...``)."""

@@ -21,7 +21,7 @@ from lerobot_clip_rt.policies.clip_rt.processor_clip_rt import make_clip_rt_pre_
 from lerobot_clip_rt.policies.clip_rt_plus import ClipRTPlusConfig, ClipRTPlusPolicy
 from lerobot_clip_rt.policies.common import ClipImageProcessorStep
 from lerobot_clip_rt.supervision import SupervisionTable
-from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, gripper_commands_to_states
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, gripper_states_before
 
 IMAGE_KEY = "observation.images.image"
 DEMOS, STEPS, PLUS_STEPS, EPISODES, CHUNK = 60, 450, 300, 20, 8
@@ -112,7 +112,7 @@ def chunks(frames: ScriptedFrames) -> tuple[torch.Tensor, torch.Tensor, torch.Te
     gripper = np.empty(len(demos), dtype=np.float32)
     for demo in np.unique(demos):
         rows = np.flatnonzero(demos == demo)
-        gripper[rows] = np.concatenate([[1.0], gripper_commands_to_states(actions[rows, 7])[:-1]])
+        gripper[rows] = gripper_states_before(actions[rows, 7])
     later = np.minimum(np.arange(len(demos))[:, None] + np.arange(CHUNK), len(demos) - 1)
     pad = demos[later] != demos[:, None]
     later = np.where(pad, np.arange(len(demos))[:, None], later)
