@@ -115,12 +115,16 @@ def main() -> None:
         folder = stages.run(f"eval/random/task_{task_id}", work, title=f"5/5 random actions, task {task_id}")
         return int((folder / "solved.txt").read_text())
 
-    jobs = {(m, t): (lambda m=m, c=c, t=t: evaluate(m, c, t))
-            for m, c in (("clip_rt_plus", clip_rt_plus), ("clip_rt", clip_rt)) for t in args.task_ids}  # fmt: skip
+    # Longest first, so that the workers finish together: failing CLIP-RT rollouts run the full
+    # step limit; the random baseline renders nothing and runs its tasks one after another in one
+    # thread of this process.
+    jobs = {("clip_rt", t): (lambda t=t: evaluate("clip_rt", clip_rt, t)) for t in args.task_ids}
+    jobs |= {("clip_rt_plus", t): (lambda t=t: evaluate("clip_rt_plus", clip_rt_plus, t)) for t in args.task_ids}
+    jobs["random"] = lambda: [random_actions(t) for t in args.task_ids]
     with ThreadPoolExecutor(args.workers) as pool:
         futures = {key: pool.submit(job) for key, job in jobs.items()}
         solved = {key: future.result() for key, future in futures.items()}
-    solved |= {("random", t): random_actions(t) for t in args.task_ids}  # in this process: one at a time
+    solved |= {("random", t): k for t, k in zip(args.task_ids, solved.pop("random"), strict=True)}
 
     methods = ("random", "clip_rt", "clip_rt_plus")
     results = {method: {t: solved[method, t] for t in args.task_ids} for method in methods}

@@ -95,7 +95,7 @@ class PickPlaceExpert:
         self.pause_probability = 0.02
         self.phases: list[Callable[[dict], Waypoint]] = [
             self._above_object, self._down_to_grasp, self._close, self._lift, self._above_container, self._release,
-            self._retreat,
+            self._off_the_fingers, self._retreat,
         ]  # fmt: skip
         self.phase = -1
         self.waypoint: Waypoint | None = None
@@ -193,6 +193,14 @@ class PickPlaceExpert:
     def _release(self, observation: dict) -> Waypoint:
         return Waypoint(observation["robot0_eef_pos"].copy(), GRIPPER_OPEN, hold=RELEASE_HOLD, tolerance=np.inf,
                         until_open=True)  # fmt: skip
+
+    def _off_the_fingers(self, observation: dict) -> Waypoint:
+        """Draw the open hand 2 cm sideways, away from the let-go object: a carton leaning on one
+        finger pad would otherwise rise with the hand."""
+        away = observation["robot0_eef_pos"] - observation[f"{self.target}_pos"]
+        away[2] = 0.0
+        away *= 0.02 / max(float(np.linalg.norm(away)), 1e-6)
+        return Waypoint(observation["robot0_eef_pos"] + away, GRIPPER_OPEN, tolerance=0.004)
 
     def _retreat(self, observation: dict) -> Waypoint:
         return Waypoint(observation["robot0_eef_pos"] + np.array([0.0, 0.0, 0.08]), GRIPPER_OPEN)
