@@ -96,8 +96,15 @@ class ClipBackbone(nn.Module):
         # Only an explicit bias overrides the model config's (clip-rt-tiny's JSON sets one).
         bias = {} if logit_bias_init is None else {"init_logit_bias": logit_bias_init}
         from_policy = load_weights and pretrained is not None and _is_policy_folder(pretrained)
-        load_weights = load_weights and not from_policy
-        self.clip = open_clip.create_model(model_name, pretrained=pretrained if load_weights else None, **bias)
+        weights_follow = not load_weights or from_policy
+        # open_clip says "Model initialized randomly" when given no weights, wrong where they follow.
+        factory_log = logging.getLogger("open_clip.factory")
+        level = factory_log.level
+        factory_log.setLevel(logging.ERROR if weights_follow else level)
+        try:
+            self.clip = open_clip.create_model(model_name, pretrained=None if weights_follow else pretrained, **bias)
+        finally:
+            factory_log.setLevel(level)
         if from_policy:
             self._load_policy_backbone(Path(pretrained))
         if logit_bias_init is not None:  # open_clip zero-fills a bias a CLIP checkpoint lacks

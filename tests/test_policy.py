@@ -14,7 +14,7 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 
-from lerobot_clip_rt import ClipRTConfig
+from lerobot_clip_rt import ClipRTConfig, ClipRTPlusConfig
 from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 from lerobot_clip_rt.supervision import VOCABULARY_FILE
@@ -56,6 +56,22 @@ def test_processor_applies_open_clip_preprocessing(trained):
     assert torch.allclose(restored.mean(dim=(1, 2)), raw.mean(dim=(1, 2)), atol=0.02)
     names = [step.__class__.__name__ for step in preprocessor.steps]
     assert names.index("ClipImageProcessorStep") < names.index("NormalizerProcessorStep")
+
+
+@pytest.mark.parametrize("config_class", [ClipRTConfig, ClipRTPlusConfig])
+def test_processors_build_from_a_config_without_features(config_class):
+    """LeRobot's own policy tests build processors before make_policy sets the features."""
+    config = config_class(clip_model="clip-rt-tiny", device="cpu")
+    preprocessor, _ = make_pre_post_processors(config)
+    image = torch.rand(3, 48, 40)
+    batch = preprocessor({"observation.images.front": image, "observation.state": torch.zeros(8)})
+    assert batch["observation.images.front"].shape == (1, 3, 64, 64)  # the first camera it holds
+    mean = torch.tensor(open_clip.OPENAI_DATASET_MEAN).view(3, 1, 1)
+    std = torch.tensor(open_clip.OPENAI_DATASET_STD).view(3, 1, 1)
+    restored = batch["observation.images.front"][0] * std + mean
+    assert torch.allclose(restored.mean(dim=(1, 2)), image.mean(dim=(1, 2)), atol=0.02)
+    with pytest.raises(KeyError, match=r"observation\.images\.\*"):
+        preprocessor({"observation.state": torch.zeros(8)})
 
 
 def test_supervision_comes_from_the_dataset_or_fresh_paraphrases(trained):

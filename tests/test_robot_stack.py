@@ -17,6 +17,7 @@ from lerobot.robots import make_robot_from_config
 from lerobot.teleoperators import make_teleoperator_from_config
 
 from lerobot_clip_rt.data.translate import OfflineTranslator
+from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.robots import ClipRTArmConfig, ClipRTTabletopConfig
 from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES, CAMERA, STATE_NAMES
 from lerobot_clip_rt.supervision import SupervisionTable
@@ -248,15 +249,29 @@ def test_the_urdf_of_the_sim_arm_has_its_forward_kinematics(tmp_path):
 
 
 def _sim_as_joint_arm(tmp_path: Path) -> ClipRTArmConfig:
-    """The sim arm as a joint-position robot behind clip_rt_arm: the real-arm path, testable here."""
-    from lerobot_clip_rt.envs.scene import ARM_JOINTS
-    from lerobot_clip_rt.robots.arm_urdf import TCP_FRAME, write_arm_urdf
-
+    """The sim arm as a joint-position robot behind clip_rt_arm (its preset): the real-arm path, testable here."""
     arm = ClipRTTabletopConfig(control="joints", image_size=32, calibration_dir=tmp_path)
-    return ClipRTArmConfig(arm=arm, urdf=write_arm_urdf(tmp_path / "arm.urdf"), target_frame=TCP_FRAME,
-                           motor_names=[*ARM_JOINTS, "gripper"], workspace_min=[0.2, -0.4, 0.015],
-                           workspace_max=[0.75, 0.4, 0.45], orientation_weight=1.0, waypoint_fps=1000,
-                           calibration_dir=tmp_path)  # fmt: skip
+    return ClipRTArmConfig(arm=arm, calibration_dir=tmp_path)
+
+
+def test_clip_rt_arm_presets_the_sim_arm_and_asks_a_real_arm_for_its_urdf(tmp_path):
+    from lerobot.robots.so_follower import SO101FollowerConfig
+
+    from lerobot_clip_rt.envs.robot import WORKSPACE_HIGH
+
+    sim = _sim_as_joint_arm(tmp_path)
+    assert sim.urdf is None and sim.target_frame == "tcp" and sim.workspace_max == list(WORKSPACE_HIGH)
+    real = ClipRTArmConfig(arm=SO101FollowerConfig(port="/dev/null"), urdf=tmp_path / "so101.urdf")
+    assert real.target_frame == "gripper_frame_link" and real.motor_names[0] == "shoulder_pan"
+    with pytest.raises(ConfigError, match=r"--robot.urdf is required: the arm's URDF"):
+        ClipRTArmConfig(arm=SO101FollowerConfig(port="/dev/null"))
+
+
+def _tick(arm, action: dict | None = None) -> dict:
+    """One control tick, as LeRobot's loops run it: observe, then act."""
+    observation = arm.get_observation()
+    arm.send_action(action or {})
+    return observation
 
 
 ARM_PRIMITIVES = (
@@ -283,9 +298,10 @@ def test_a_joint_arm_executes_primitives_as_the_sim_does(tmp_path):
         assert set(arm.observation_features) == {CAMERA, *STATE_NAMES}
         translator = OfflineTranslator()
         for text in ARM_PRIMITIVES:
-            observation = arm.get_observation()
             action = translator.translate(text).action
-            arm.send_action(_action(action))
+            observation = _tick(arm, _action(action))
+            while arm.is_moving:
+                _tick(arm)
             reference.step(action)
             position, rotation = arm.arm.env.robot.tcp_pose()
             expected_position, expected_rotation = reference.robot.tcp_pose()
@@ -299,20 +315,37 @@ def test_a_joint_arm_executes_primitives_as_the_sim_does(tmp_path):
         reference.close()
 
 
+def test_a_joint_arm_runs_one_waypoint_per_tick_and_completes_each_primitive(tmp_path):
+    """lerobot-record's loop at 30 fps must not wait for a whole primitive inside send_action."""
+    translate = OfflineTranslator().translate
+    left, lower = _action(translate("move left 5 cm").action), _action(translate("lower the arm 10 cm").action)
+    arm = make_robot_from_config(_sim_as_joint_arm(tmp_path))
+    arm.connect()
+    try:
+        start = arm.get_observation()
+        assert arm.send_action(left) == left and arm.is_moving
+        assert arm.send_action(lower) == {}  # a second command in the same tick
+        first = arm.get_observation()
+        assert 0.005 < first["y.pos"] - start["y.pos"] < 0.015  # one 1 cm waypoint, not 5 cm
+        ticks = 1
+        while arm.is_moving:
+            arm.send_action(lower)  # arrives while the primitive runs: not executed
+            ticks += 1
+            arm.get_observation()
+        end = arm.get_observation()
+        assert ticks == 5
+        assert abs(end["y.pos"] - start["y.pos"] - 0.05) < 4e-3
+        assert abs(end["z.pos"] - start["z.pos"]) < 4e-3
+    finally:
+        arm.disconnect()
+
+
 @pytest.mark.slow
 def test_lerobot_rollout_drives_a_joint_arm_through_clip_rt_arm(typed_policy, tmp_path):
-    config = _sim_as_joint_arm(tmp_path)
-
-    def listed(values: list) -> str:
-        return "[" + ",".join(str(v) for v in values) + "]"
-
     rollout = _finish(_lerobot(
         "lerobot-rollout", "--strategy.type=base", f"--policy.path={typed_policy}", "--play_sounds=false",
         "--robot.type=clip_rt_arm", "--robot.arm.type=clip_rt_tabletop", "--robot.arm.control=joints",
-        "--robot.arm.image_size=32", f"--robot.arm.instruction={INSTRUCTION}", f"--robot.urdf={config.urdf}",
-        f"--robot.target_frame={config.target_frame}", f"--robot.motor_names={listed(config.motor_names)}",
-        f"--robot.workspace_min={listed(config.workspace_min)}",
-        f"--robot.workspace_max={listed(config.workspace_max)}",
-        "--robot.orientation_weight=1", f"--task={INSTRUCTION}", "--duration=3", "--fps=5", cwd=tmp_path,
+        "--robot.arm.image_size=32", f"--robot.arm.instruction={INSTRUCTION}", f"--task={INSTRUCTION}",
+        "--duration=3", "--fps=30", cwd=tmp_path,
     ))  # fmt: skip
     assert "Rollout finished" in rollout and "new scene" in rollout

@@ -96,6 +96,7 @@ def test_fine_tuning_from_a_checkpoint_reads_supervision(checkpoint, tiny_datase
         cwd=tmp_path,
     )
     assert "retrieval_accuracy" in result.stdout + result.stderr
+    assert "initialized randomly" not in result.stdout + result.stderr  # the checkpoint's weights follow
     dataset = LeRobotDataset("local/clip_rt_tiny", root=tiny_dataset)
     policy = ClipRTPolicy.from_pretrained(checkpoint, dataset_meta=dataset.meta)
     texts, _ = policy.supervision_targets({"action": torch.zeros(1, 8), "index": torch.tensor([0])})

@@ -76,11 +76,15 @@ class ClipBackboneConfig(PreTrainedConfig):
         return None
 
     @property
-    def camera_key(self) -> str:
-        """The image feature the policy encodes."""
+    def camera_key(self) -> str | None:
+        """The image feature the policy encodes: ``image_key``, else the first image feature.
+
+        None while neither is known (a fresh config, before ``make_policy`` sets its features):
+        processors built from it then encode the first camera each observation holds.
+        """
         if self.image_key is not None:
             return self.image_key
-        return next(iter(self.image_features))
+        return next(iter(self.image_features), None)
 
     def validate_features(self) -> None:
         if not self.image_features:

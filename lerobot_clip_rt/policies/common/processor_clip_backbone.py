@@ -14,6 +14,7 @@ import torch
 import torchvision.transforms.v2.functional as TF
 from lerobot.configs.types import PipelineFeatureType, PolicyFeature
 from lerobot.processor import ObservationProcessorStep, ProcessorStepRegistry
+from lerobot.utils.constants import OBS_IMAGES
 
 from lerobot_clip_rt.backbone import image_preprocess_config
 from lerobot_clip_rt.policies.common.configuration_clip_backbone import ClipBackboneConfig
@@ -24,9 +25,13 @@ _INTERPOLATION = {"bicubic": TF.InterpolationMode.BICUBIC, "bilinear": TF.Interp
 @ProcessorStepRegistry.register(name="clip_rt_image_processor")
 @dataclass
 class ClipImageProcessorStep(ObservationProcessorStep):
-    """open_clip's eval preprocessing on a batch of float images in [0, 1], (B, 3, H, W)."""
+    """open_clip's eval preprocessing on a batch of float images in [0, 1], (B, 3, H, W).
 
-    image_key: str
+    ``image_key`` None takes the first camera (``observation.images.*``) of each observation,
+    as the policy's ``camera_key`` takes the first image feature.
+    """
+
+    image_key: str | None
     size: int
     mean: tuple[float, float, float]
     std: tuple[float, float, float]
@@ -39,10 +44,16 @@ class ClipImageProcessorStep(ObservationProcessorStep):
         if self.interpolation not in _INTERPOLATION:
             raise ValueError(f"unsupported interpolation '{self.interpolation}' ({', '.join(_INTERPOLATION)})")
 
+    def _camera(self, keys: Any) -> str | None:
+        if self.image_key is not None:
+            return self.image_key
+        return next((key for key in keys if key.startswith(f"{OBS_IMAGES}.")), None)
+
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
-        if self.image_key not in observation:
-            raise KeyError(f"camera '{self.image_key}' missing from the observation: {sorted(observation)}")
-        image = observation[self.image_key]
+        key = self._camera(observation)
+        if key not in observation:
+            raise KeyError(f"camera '{key or OBS_IMAGES + '.*'}' missing from the observation: {sorted(observation)}")
+        image = observation[key]
         mode = _INTERPOLATION[self.interpolation]
         if self.resize_mode == "squash":
             image = TF.resize(image, [self.size, self.size], interpolation=mode, antialias=True)
@@ -51,7 +62,7 @@ class ClipImageProcessorStep(ObservationProcessorStep):
             image = TF.center_crop(image, [self.size, self.size])
         mean = torch.tensor(self.mean, dtype=image.dtype, device=image.device).view(-1, 1, 1)
         std = torch.tensor(self.std, dtype=image.dtype, device=image.device).view(-1, 1, 1)
-        observation[self.image_key] = (image.clamp(0, 1) - mean) / std
+        observation[key] = (image.clamp(0, 1) - mean) / std
         return observation
 
     def get_config(self) -> dict[str, Any]:
@@ -68,11 +79,10 @@ class ClipImageProcessorStep(ObservationProcessorStep):
         self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
     ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
         observation = features.get(PipelineFeatureType.OBSERVATION, {})
-        if self.image_key in observation:
-            feature = observation[self.image_key]
-            observation[self.image_key] = PolicyFeature(
-                type=feature.type, shape=(feature.shape[0], self.size, self.size)
-            )
+        key = self._camera(observation)
+        if key in observation:
+            feature = observation[key]
+            observation[key] = PolicyFeature(type=feature.type, shape=(feature.shape[0], self.size, self.size))
         return features
 
 
