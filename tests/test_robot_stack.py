@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import pty
 import subprocess
@@ -62,6 +63,18 @@ def test_the_sim_robot_observes_and_executes_one_delta_per_tick(robot):
         robot.send_action({"x.vel": 0.1})
 
 
+def test_the_sim_robot_says_where_the_tool_is_and_when_the_workspace_stops_it(robot, caplog):
+    caplog.set_level(logging.INFO, logger="lerobot_clip_rt")
+    left = OfflineTranslator().translate("move left a lot").action
+    for _ in range(4):  # 80 cm asked; the workspace is 80 cm wide, centred near the tool
+        robot.get_observation()
+        robot.send_action(_action(left))
+    said = [record.getMessage() for record in caplog.records]
+    assert sum("tool at x" in line for line in said) == 4
+    stopped = [line for line in said if "the workspace stopped the motion: 20 cm asked" in line]
+    assert stopped and all(record.levelno == logging.WARNING for record in caplog.records if "stopped" in record.msg)
+
+
 def test_the_sim_robot_starts_a_new_scene_when_one_ends(tmp_path):
     config = ClipRTTabletopConfig(task="point", image_size=32, episode_length=2, instruction=INSTRUCTION,
                                   calibration_dir=tmp_path)  # fmt: skip
@@ -80,7 +93,8 @@ def test_the_sim_robot_starts_a_new_scene_when_one_ends(tmp_path):
         robot.disconnect()
 
 
-def test_typed_lines_become_actions_and_silence_holds(tmp_path):
+def test_typed_lines_become_actions_and_silence_holds(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="lerobot_clip_rt")
     commands = tmp_path / "say"
     teleop = make_teleoperator_from_config(ClipRTLanguageConfig(input=str(commands), calibration_dir=tmp_path))
     teleop.connect()
@@ -94,6 +108,7 @@ def test_typed_lines_become_actions_and_silence_holds(tmp_path):
         assert teleop.get_action() == pytest.approx(_action([0, 0.2, 0, 0, 0, 0, 0, -1]))
         assert teleop.get_action() == _action([0, 0, 0, 0, 0, 0, 0, 0]), "the refused line is skipped"
         assert teleop.get_action() == _action(HOLD)
+        assert "empty line, nothing to do" in caplog.text
     finally:
         teleop.disconnect()
     assert not teleop.is_connected

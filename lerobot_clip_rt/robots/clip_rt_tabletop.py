@@ -131,9 +131,22 @@ class ClipRTTabletop(Robot):
         if is_hold(command[None])[0]:
             return dict(zip(ACTION_NAMES, command.tolist(), strict=True))
         _, _, terminated, truncated, info = env.step(command)
+        self._report(command, info)
         if terminated or truncated:
             self._end_scene(solved=bool(terminated))
         return dict(zip(ACTION_NAMES, info["executed_action"].tolist(), strict=True))
+
+    def _report(self, command: np.ndarray, info: dict[str, Any]) -> None:
+        """Where the tool is now, for a person steering by text; a warning when the workspace
+        shortened the motion (four "move left a lot" ask for 80 cm)."""
+        env = self._env()
+        if info["clipped"]:
+            asked, moved = (100 * np.linalg.norm(v[:3]) for v in (command, info["executed_action"]))
+            logger.warning("%s: the workspace stopped the motion: %.0f cm asked, %.0f cm moved", self.name, asked,
+                           moved)  # fmt: skip
+        x, y, z = 100 * env.state()[:3]
+        logger.info("%s: tool at x %.0f, y %.0f, z %.0f cm, gripper %s (step %d)", self.name, x, y, z,
+                    "open" if env.robot.gripper_open else "closed", env.steps)  # fmt: skip
 
     def _send_joints(self, action: dict[str, Any]) -> dict[str, Any]:
         """Absolute joint targets (degrees) and gripper position, as a real follower arm takes them."""

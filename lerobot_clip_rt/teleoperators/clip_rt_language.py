@@ -100,6 +100,7 @@ class ClipRTLanguage(Teleoperator):
                 return _action(HOLD)
             text = line.strip()
             if not text:
+                logger.info("%s: empty line, nothing to do ('help' lists the motions)", self.name)
                 continue
             if text.lower() == HELP:
                 logger.info("%s: say a motion in your own words, such as: %s", self.name,
