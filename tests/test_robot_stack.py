@@ -75,6 +75,19 @@ def test_the_sim_robot_says_where_the_tool_is_and_when_the_workspace_stops_it(ro
     assert stopped and all(record.levelno == logging.WARNING for record in caplog.records if "stopped" in record.msg)
 
 
+def test_a_command_that_never_disconnects_the_sim_robot_exits_without_egl_noise(tmp_path):
+    """lerobot-rollout skips disconnect when its final push fails; EGL must still be freed in order."""
+    script = (
+        "from lerobot.robots import make_robot_from_config\n"
+        "from lerobot_clip_rt.robots import ClipRTTabletopConfig\n"
+        "robot = make_robot_from_config(ClipRTTabletopConfig(image_size=32))\n"
+        "robot.connect()\nrobot.get_observation()\nraise SystemExit(3)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert result.returncode == 3, result.stderr[-3000:]
+    assert "Exception ignored" not in result.stderr and "EGLError" not in result.stderr, result.stderr[-3000:]
+
+
 def test_the_sim_robot_starts_a_new_scene_when_one_ends(tmp_path):
     config = ClipRTTabletopConfig(task="point", image_size=32, episode_length=2, instruction=INSTRUCTION,
                                   calibration_dir=tmp_path)  # fmt: skip

@@ -18,6 +18,7 @@ a held door handle turns its door on its hinge to follow the hand.
 
 from __future__ import annotations
 
+import atexit
 import os
 import weakref
 from dataclasses import dataclass
@@ -100,9 +101,10 @@ class TabletopRobot:
         self._decals_hidden = self.model.geom_pos[self._decals].copy()
         self.ink_used = 0
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
-        # Closed at the latest when the interpreter exits, while EGL can still free them; left to
-        # Renderer.__del__ they end a failed command with "Exception ignored ... EGLError" noise.
-        weakref.finalize(self, _close_renderers, self._renderers)
+        # Freed when the robot is collected, and at exit before MuJoCo's own exit hook terminates
+        # EGL (registered below, after it); left to Renderer.__del__ they end a command that never
+        # closed its robot with "Exception ignored ... EGLError" noise.
+        self._free_renderers = weakref.finalize(self, _close_renderers, self._renderers)
 
     def camera_image(self, size: tuple[int, int]) -> np.ndarray:
         """The fixed camera's current view, (height, width) -> (H, W, 3) uint8."""
@@ -111,7 +113,10 @@ class TabletopRobot:
             # look as the scene's 1024 do (0.2 grey levels apart on average at 96 px), and a 96 px
             # frame renders in 13 ms instead of 21 on Mesa's CPU GL.
             self.model.vis.quality.shadowsize = min(SHADOW_MAP_SIZE, 1 << (4 * max(size) - 1).bit_length())
+            first = not self._renderers
             self._renderers[size] = mujoco.Renderer(self.model, *size)
+            if first:  # after MuJoCo's eglTerminate, registered with its first context: exit hooks run LIFO
+                atexit.register(self._free_renderers)
         renderer = self._renderers[size]
         renderer.update_scene(self.data, camera="front")
         return renderer.render().copy()
