@@ -14,6 +14,7 @@ CONVERTERS = {
     "oxe": ("oxe", "OxeConvertConfig", "Open X-Embodiment datasets in RLDS / TFDS format"),
     "libero": ("libero", "LiberoConvertConfig", "LIBERO demonstrations (*_demo.hdf5)"),
     "transcript": ("transcript", "TranscriptConvertConfig", "a lerobot-record dataset and its language transcript"),
+    "vocabulary": ("vocabulary", "VocabularyConvertConfig", "any LeRobotDataset (e.g. joints): its actions in words"),
 }
 USAGE = "usage: clip-rt-convert {" + ",".join(CONVERTERS) + "} [--help] [--option=value ...]"
 

@@ -30,12 +30,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
-from sklearn.cluster import KMeans
 from tqdm import tqdm
 
 from lerobot_clip_rt.supervision import IMAGE_KEY, MOTION_ID_KEY, SUPERVISION_FEATURES, SUPERVISION_KEY, TASK_KEY
 from lerobot_clip_rt.vocabulary import MotionVocabulary
 
+from .discretize import discretize, distinct_texts, fit_discretizer
 from .writer import DatasetWriter, OutputConfig, image_feature, resize_square
 
 CAMERAS = {IMAGE_KEY: "agentview_rgb", f"{OBS_IMAGES}.image2": "eye_in_hand_rgb"}
@@ -171,21 +171,6 @@ def demo_names(handle: h5py.File, path: Path) -> list[str]:
     return sorted(names, key=lambda n: int(n.removeprefix("demo_")))
 
 
-def fit_discretizer(actions: np.ndarray, k: int, seed: int) -> list[np.ndarray]:
-    """Per-axis k-means centres (fewer where an axis has fewer distinct values, e.g. the gripper)."""
-    centres = []
-    for axis in range(actions.shape[1]):
-        values = actions[:, axis : axis + 1]
-        clusters = min(k, len(np.unique(values)))
-        model = KMeans(n_clusters=clusters, n_init=4, random_state=seed).fit(values)
-        centres.append(np.sort(model.cluster_centers_.ravel()))
-    return centres
-
-
-def discretize(actions: np.ndarray, centres: list[np.ndarray]) -> np.ndarray:
-    return np.stack([c[np.abs(actions[:, [i]] - c[None]).argmin(axis=1)] for i, c in enumerate(centres)], axis=1)
-
-
 _AXIS_WORDS = (
     ("move back", "move forward"), ("move right", "move left"), ("lower", "raise"),
     ("roll counterclockwise", "roll clockwise"), ("tilt up", "tilt down"), ("rotate left", "rotate right"),
@@ -245,7 +230,7 @@ def convert(config: LiberoConvertConfig) -> dict:
         discretized = np.concatenate([d.actions for d in demos])
         counts["l1_to_original"] = float(np.abs(discretized - every).mean())
         distinct = np.unique(discretized, axis=0)
-        texts = next(t for d in range(1, 6) if len(set(t := [describe(a, d) for a in distinct])) == len(distinct))
+        texts = distinct_texts(distinct, describe)
         vocabulary = MotionVocabulary(tuple(texts), distinct.astype(np.float32))
         spec.update(SUPERVISION_FEATURES)
         counts["vocabulary"] = len(texts)

@@ -138,16 +138,19 @@ def test_custom_primitives_at_inference_without_retraining(trained, tmp_path):
         policy.set_vocabulary(MotionVocabulary.default())
 
 
-def test_refuses_primitives_other_than_those_the_dataset_ids_index(tiny_dataset, tmp_path):
+def test_scores_the_primitives_the_dataset_ids_index_and_refuses_others(tiny_dataset, tmp_path):
     root = shutil.copytree(tiny_dataset, tmp_path / "tiny")
     own_file = root / "meta" / VOCABULARY_FILE
     MotionVocabulary(("push it", "pull it"), np.eye(2, 8, dtype=np.float32)).to_json(own_file)
     meta = LeRobotDataset("local/clip_rt_tiny", root=root).meta
-    with pytest.raises(ConfigError, match=f"--policy.primitives_path={own_file}"):
-        make_policy(ClipRTConfig(clip_model="clip-rt-tiny", device="cpu"), ds_meta=meta)
-    matching = ClipRTConfig(clip_model="clip-rt-tiny", device="cpu", primitives_path=str(own_file))
-    policy = make_policy(matching, ds_meta=meta)
+    adopting = ClipRTConfig(clip_model="clip-rt-tiny", device="cpu")
+    policy = make_policy(adopting, ds_meta=meta)
     assert policy.vocabulary.texts == ("push it", "pull it")
+    assert adopting.primitives_path == str(own_file.resolve())  # saved with the checkpoint's config
+    other = tmp_path / "other.json"
+    MotionVocabulary(("lift it",), np.eye(1, 8, dtype=np.float32)).to_json(other)
+    with pytest.raises(ConfigError, match=f"--policy.primitives_path={own_file}"):
+        make_policy(ClipRTConfig(clip_model="clip-rt-tiny", device="cpu", primitives_path=str(other)), ds_meta=meta)
 
 
 def test_seven_dim_env_gets_folded_actions_with_tracked_gripper():

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from lerobot.configs.policies import PreTrainedConfig
 
@@ -34,6 +34,14 @@ class ClipRTConfig(ClipBackboneConfig):
     # Also score every frame's supervision text against all primitives (text rows, same keys),
     # so the text tower learns which phrasings name which primitive; needs contrast_primitives.
     align_supervision: bool = True
+    # Primitives are offsets from observation.state (joint targets), as `clip-rt-convert
+    # vocabulary` derives them by default: LeRobot's relative-action steps subtract the state from
+    # the recorded actions and add it back to the chosen primitive. Dimensions named in
+    # relative_exclude_joints stay absolute.
+    use_relative_actions: bool = False
+    relative_exclude_joints: list[str] = field(default_factory=lambda: ["gripper"])
+    # The dataset's action names (set by LeRobot's make_policy), which relative_exclude_joints match.
+    action_feature_names: list[str] | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -8,6 +8,7 @@ motion vocabulary; the best one is executed through its lookup action.
 
 from __future__ import annotations
 
+import logging
 import random
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,12 @@ class ClipRTPolicy(ClipBackbonePolicy):
     ):
         super().__init__(config, load_backbone_weights, logit_bias_init=config.logit_bias_init)
         self.supervision = SupervisionTable.from_dataset_root(dataset_meta.root) if dataset_meta is not None else None
+        own = self.supervision.vocabulary if self.supervision is not None else None
+        if config.primitives_path is None and own is not None and own.texts != MotionVocabulary.default().texts:
+            # A dataset whose motion ids index primitives of its own (a k-means vocabulary): score
+            # those; the saved config names the file, as --policy.primitives_path would.
+            config.primitives_path = str((Path(dataset_meta.root) / "meta" / VOCABULARY_FILE).resolve())
+            logging.info("clip_rt: scoring the dataset's %d primitives (%s)", len(own), config.primitives_path)
         self.set_vocabulary(
             MotionVocabulary.from_json(config.primitives_path) if config.primitives_path else MotionVocabulary.default()
         )
