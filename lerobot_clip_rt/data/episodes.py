@@ -70,6 +70,9 @@ class Step:
     prev_eef_pose: np.ndarray
     eef_pose: np.ndarray
     source: str
+    prev_joint: np.ndarray | None = None
+    """The arm's joint angles (rad) before and after the move, where the episode recorded them."""
+    joint: np.ndarray | None = None
 
     def image(self) -> np.ndarray:
         with Image.open(self.image_path) as image:
@@ -159,6 +162,8 @@ def read_episode(directory: Path, source: str = "teleop") -> list[Step]:
                 prev_eef_pose=np.asarray(record["prev_eef_pose"], dtype=np.float32),
                 eef_pose=np.asarray(record["eef_pose"], dtype=np.float32),
                 source=str(record.get("source", source)),
+                prev_joint=np.asarray(record["prev_joint"], dtype=np.float64) if "prev_joint" in record else None,
+                joint=np.asarray(record["joint"], dtype=np.float64) if "joint" in record else None,
             )
         except (ValueError, KeyError, TypeError) as err:
             raise ValueError(f"{path}: {err}") from err
