@@ -32,11 +32,12 @@ fi
 
 # LeRobot's video decoder (torchcodec) needs FFmpeg's shared libraries; without them every LeRobot
 # command prints a long "Could not load libtorchcodec" traceback. Installed here where apt can.
-if ! ldconfig -p 2>/dev/null | grep -q 'libavutil\.so'; then
+if ! ldconfig -p 2>/dev/null | grep 'libavutil\.so' >/dev/null; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     echo "installing FFmpeg's libraries (apt-get install ffmpeg)"
     apt-get install -y -qq --no-install-recommends ffmpeg >/dev/null 2>&1 \
-      || { apt-get update -qq && apt-get install -y -qq --no-install-recommends ffmpeg >/dev/null; }
+      || { apt-get update -qq && apt-get install -y -qq --no-install-recommends ffmpeg >/dev/null; } \
+      || echo "note: apt-get could not install FFmpeg; LeRobot will print a torchcodec traceback" >&2
   else
     echo "note: FFmpeg's libraries are missing (install FFmpeg, e.g. 'sudo apt-get install ffmpeg');" \
       "LeRobot then prints a torchcodec traceback at start-up" >&2
