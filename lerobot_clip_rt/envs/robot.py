@@ -38,15 +38,14 @@ from lerobot_clip_rt.envs.scene import (
     HOUSING_OPEN_RGBA,
     INK_MARKS,
     SHADOW_MAP_SIZE,
+    WORKSPACE_HIGH,
+    WORKSPACE_LOW,
     scene_xml,
 )
 
 HOME_TCP = np.array([0.45, 0.0, 0.25])
 HOME_ROTATION = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 """Tool frame at home: fingers open along world y, tool z (approach) pointing down."""
-WORKSPACE_LOW = np.array([0.2, -0.4, 0.015])
-WORKSPACE_HIGH = np.array([0.75, 0.4, 0.45])
-"""The box the tool centre point may be commanded into (metres)."""
 WAYPOINT_SPACING = 0.02
 SUBSTEPS_PER_WAYPOINT = 12
 JOINT_WAYPOINT_RAD = 0.05

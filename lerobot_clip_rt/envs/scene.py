@@ -12,6 +12,11 @@ import numpy as np
 STATE_DIM = 7
 """The env's ``agent_pos``: tool position (3), tool rotation from home as a rotation vector (3), gripper."""
 ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+TCP_FRAME = "tcp"
+"""The tool centre point's site (and the sim arm URDF's frame of the same name)."""
+WORKSPACE_LOW = np.array([0.2, -0.4, 0.015])
+WORKSPACE_HIGH = np.array([0.75, 0.4, 0.45])
+"""The box the tool centre point may be commanded into (metres)."""
 FINGER_OPEN = 0.04
 HOUSING_OPEN_RGBA, HOUSING_CLOSED_RGBA = (0.15, 0.15, 0.17, 1), (0.1, 0.8, 0.9, 1)
 """The gripper housing is dark while the fingers are open and lit cyan (a colour no object has)

@@ -14,9 +14,8 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from lerobot_clip_rt.envs.scene import ARM_JOINTS, scene_xml
+from lerobot_clip_rt.envs.scene import ARM_JOINTS, TCP_FRAME, scene_xml
 
-TCP_FRAME = "tcp"
 BASE_LINK = "base"
 
 

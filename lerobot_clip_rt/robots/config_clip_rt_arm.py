@@ -8,10 +8,8 @@ from pathlib import Path
 import draccus
 from lerobot.robots.config import RobotConfig
 
-from lerobot_clip_rt.envs.robot import WORKSPACE_HIGH, WORKSPACE_LOW
-from lerobot_clip_rt.envs.scene import ARM_JOINTS
+from lerobot_clip_rt.envs.scene import ARM_JOINTS, TCP_FRAME, WORKSPACE_HIGH, WORKSPACE_LOW
 from lerobot_clip_rt.errors import ConfigError
-from lerobot_clip_rt.robots.arm_urdf import TCP_FRAME
 from lerobot_clip_rt.robots.config_clip_rt_tabletop import ClipRTTabletopConfig
 
 SO101_MOTORS = ["shoulder_pan", "shoulder_lift", "elbow_flex", "wrist_flex", "wrist_roll", "gripper"]
