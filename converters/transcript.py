@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 from lerobot.datasets.dataset_tools import add_features
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.utils.constants import ACTION
@@ -23,7 +22,7 @@ from lerobot.utils.constants import ACTION
 from lerobot_clip_rt.supervision import MOTION_ID_KEY, SUPERVISION_FEATURES, SUPERVISION_KEY
 from lerobot_clip_rt.vocabulary import NO_MOTION, MotionVocabulary, is_hold
 
-from .writer import IMAGES_ONLY_VIDEO_BACKEND, OutputConfig, publish_staged, staging_folder
+from .writer import IMAGES_ONLY_VIDEO_BACKEND, OutputConfig, publish_staged, read_columns, staging_folder
 
 
 @dataclass
@@ -51,13 +50,7 @@ def _lines(path: Path) -> list[tuple[str, np.ndarray]]:
 def convert(config: TranscriptConvertConfig) -> dict[str, int]:
     if config.output.exists() and not config.overwrite:
         raise FileExistsError(f"{config.output} already exists (pass --overwrite=true to replace it)")
-    files = sorted(Path(config.dataset, "data").glob("*/*.parquet"))
-    if not files:
-        raise ValueError(f"{config.dataset}: no LeRobotDataset here (no data/*/*.parquet)")
-    table = pq.read_table(files, columns=["index", ACTION])
-    if table.num_rows and table["index"].to_numpy().tolist() != list(range(table.num_rows)):
-        raise ValueError(f"{config.dataset}: frames are not stored in index order")
-    actions = np.stack(table[ACTION].to_numpy(zero_copy_only=False)).astype(np.float32)
+    actions = read_columns(config.dataset, [ACTION])[ACTION]
     if actions.ndim != 2 or actions.shape[1] != 8:
         raise ValueError(f"{config.dataset}: '{ACTION}' must be CLIP-RT's 8D delta, got shape {actions.shape[1:]}")
     lines, next_line = _lines(config.transcript), 0

@@ -21,7 +21,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 import torch
 from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
 from lerobot.datasets.dataset_tools import add_features
@@ -33,7 +32,7 @@ from lerobot_clip_rt.supervision import MOTION_ID_KEY, SUPERVISION_FEATURES, SUP
 from lerobot_clip_rt.vocabulary import MotionVocabulary
 
 from .discretize import discretize, distinct_texts, fit_discretizer
-from .writer import IMAGES_ONLY_VIDEO_BACKEND, OutputConfig, publish_staged, staging_folder
+from .writer import IMAGES_ONLY_VIDEO_BACKEND, OutputConfig, publish_staged, read_columns, staging_folder
 
 
 @dataclass
@@ -63,16 +62,6 @@ def relative_step(config: VocabularyConvertConfig, names: list[str]) -> Relative
                                         action_names=names)  # fmt: skip
 
 
-def _columns(dataset: Path, names: list[str]) -> dict[str, np.ndarray]:
-    files = sorted(Path(dataset, "data").glob("*/*.parquet"))
-    if not files:
-        raise ValueError(f"{dataset}: no LeRobotDataset here (no data/*/*.parquet)")
-    table = pq.read_table(files, columns=["index", *names])
-    if table.num_rows and table["index"].to_numpy().tolist() != list(range(table.num_rows)):
-        raise ValueError(f"{dataset}: frames are not stored in index order")
-    return {name: np.stack(table[name].to_numpy(zero_copy_only=False)).astype(np.float32) for name in names}
-
-
 def describe(action: np.ndarray, names: list[str], relative: list[bool], decimals: int) -> str:
     """``name +offset`` for a relative dimension, ``name value`` for an absolute one (no "-0.0")."""
     values = [round(float(value), decimals) + 0.0 for value in action]
@@ -94,7 +83,7 @@ def convert(config: VocabularyConvertConfig) -> dict[str, float | int]:
     needs_state = config.relative_to_state
     if needs_state and OBS_STATE not in meta.features:
         raise ValueError(f"{config.dataset}: --relative_to_state needs '{OBS_STATE}'; pass --relative_to_state=false")
-    columns = _columns(config.dataset, [ACTION, OBS_STATE] if needs_state else [ACTION])
+    columns = read_columns(config.dataset, [ACTION, OBS_STATE] if needs_state else [ACTION])
     actions = columns[ACTION]
     step = relative_step(config, names)
     relative = step._build_mask(dim) if needs_state else [False] * dim

@@ -15,6 +15,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+import pyarrow.parquet as pq
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_clip_rt.supervision import VOCABULARY_FILE
@@ -126,6 +127,17 @@ class DatasetWriter:
         self.dataset.finalize()
         publish_staged(self.staging, self.output, self.vocabulary)
         logging.info("wrote %d episodes, %d frames to %s", self.episodes, self.frames, self.output)
+
+
+def read_columns(dataset: Path, names: list[str]) -> dict[str, np.ndarray]:
+    """Numeric columns of a LeRobotDataset folder's frames as float32 arrays, in index order."""
+    files = sorted(Path(dataset, "data").glob("*/*.parquet"))
+    if not files:
+        raise ValueError(f"{dataset}: no LeRobotDataset here (no data/*/*.parquet)")
+    table = pq.read_table(files, columns=["index", *names])
+    if table.num_rows and table["index"].to_numpy().tolist() != list(range(table.num_rows)):
+        raise ValueError(f"{dataset}: frames are not stored in index order")
+    return {name: np.stack(table[name].to_numpy(zero_copy_only=False)).astype(np.float32) for name in names}
 
 
 def staging_folder(output: Path) -> Path:
