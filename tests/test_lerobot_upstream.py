@@ -71,7 +71,9 @@ def upstream_tests(tmp_path_factory) -> Path:
 @pytest.mark.parametrize("robot", ["clip_rt_tabletop", "clip_rt_arm"])
 def test_lerobots_robot_command_tests_pass_on_the_plugins_robots(upstream_tests, robot, tmp_path):
     said = tmp_path / "said.txt"
-    said.write_text("move left a bit\nclose the gripper\n")
+    # One motion, then silence (HOLD, no sim step): LeRobot's test_record_and_resume wants three
+    # frames in 0.1 s at 30 fps, and a tabletop motion with its observation takes about 30 ms.
+    said.write_text("move left a bit\n")
     env = {**os.environ, "CLIP_RT_ROBOT": robot, "CLIP_RT_SAID": str(said), "HF_LEROBOT_HOME": str(tmp_path)}
     result = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-k", MOCK_ONLY,

@@ -87,8 +87,10 @@ class ClipRTTabletop(Robot):
             observation_height=size,
             episode_length=self.config.episode_length,
             distractors=self.config.distractors,
+            render_observations=False,  # get_observation renders; a step's own image would go unused
         )
         self._new_scene()
+        self.env.camera_image()  # the renderer starts here (0.2 s), as a camera connects, not in the first tick
 
     def calibrate(self) -> None:
         """Nothing to calibrate in simulation."""
