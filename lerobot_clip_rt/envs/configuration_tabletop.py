@@ -21,7 +21,7 @@ GYM_NAMESPACE = "clip_rt_tabletop"
 class ClipRTTabletopEnv(EnvConfig):
     """The simulated tabletop of the paper's real-robot experiments (see ``lerobot_clip_rt.envs``)."""
 
-    # point, pick, place, push, move, knock_over, slide or pull.
+    # Any of the 18 tasks in lerobot_clip_rt.envs.tasks.TASKS (the paper's nine Common and nine Novel).
     task: str | None = "point"
     fps: int = 5
     observation_width: int = 128

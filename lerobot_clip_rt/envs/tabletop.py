@@ -28,7 +28,7 @@ ACTION_HIGH = np.array([0.2, 0.2, 0.2, 1.5708, 1.5708, 1.5708, 1.5708, 1.0], dty
 
 
 class TabletopEnv(gym.Env):
-    """One of the Common tasks on the simulated UR5-like arm; see ``lerobot_clip_rt.envs.tasks``."""
+    """One of the paper's 18 tabletop tasks on the simulated UR5-like arm; see ``lerobot_clip_rt.envs.tasks``."""
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 5}
 

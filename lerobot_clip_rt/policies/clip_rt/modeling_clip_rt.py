@@ -1,6 +1,7 @@
 """CLIP-RT (paper Section III-B): contrastive imitation learning over language motion primitives.
 
-Training pulls the context ``c = f(image) + g(prompt(instruction))`` towards the embedding of the
+Training pulls the context ``c`` (``ClipBackbone.context``: the L2-normalised sum of the normalised
+``f(image)`` and ``g(prompt(instruction))``) towards the embedding of the
 frame's natural-language supervision and away from the other supervisions of the batch
 (``lerobot_clip_rt.loss``). At inference the context is scored against every primitive of the
 motion vocabulary; the best one is executed through its lookup action.
