@@ -64,7 +64,7 @@ class DemoConfig:
     output: Path = Path("outputs/demo")
     # Tabletop tasks to collect, train on and evaluate, or a task set (common: all the sim's Common tasks).
     tasks: list[str] = field(default_factory=lambda: ["point", "pick", "knock_over"])
-    # Extra objects besides those a task needs. CLIP-RT's fusion is additive (see the README),
+    # Extra objects besides those a task needs. CLIP-RT's fusion is additive (docs/design.md),
     # so the demo's default scenes hold only the task's own objects; None: the env's default.
     distractors: int | None = 0
     # Scripted language-teleop demos per task.

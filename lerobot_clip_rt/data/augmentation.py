@@ -8,7 +8,7 @@ and the deviation's reversal (*recovery*: only the reversal is recorded); the re
 rotations come where the demo made them, before its translation or after. Every segment's summed
 motion is preserved exactly.
 
-Where this differs from Algorithm 1, and why (measured in the README, *Why STA is built this way*):
+Where this differs from Algorithm 1, and why (measured in docs/data_collection.md, *Why STA is built this way*):
 
 * Each step moves along one axis. A CLIP-RT training frame needs one language supervision, and
   only a single-axis step is a primitive with one ("move arm to the left by 5cm").

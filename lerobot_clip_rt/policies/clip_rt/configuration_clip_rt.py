@@ -28,8 +28,8 @@ class ClipRTConfig(ClipBackboneConfig):
     # primitive with the language supervision ignored (the paper's CLIP-RT-Action ablation).
     action_representation: str = "language"
     # Also contrast every frame with all primitives scored at inference (keys 0..P-1), not only
-    # with the batch's supervisions. False is equation (3) as printed; see the README's
-    # "What makes CIL learn" for why the default adds them.
+    # with the batch's supervisions. False is equation (3) as printed; see
+    # docs/what_makes_cil_learn.md for why the default adds them.
     contrast_primitives: bool = True
     # Also score every frame's supervision text against all primitives (text rows, same keys),
     # so the text tower learns which phrasings name which primitive; needs contrast_primitives.
