@@ -31,15 +31,13 @@ from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.converters.vocabulary import VocabularyConvertConfig, convert
 from lerobot_clip_rt.converters.writer import DatasetWriter, image_feature
 from lerobot_clip_rt.data.episodes import episode_directories, episode_meta, read_episode
-from lerobot_clip_rt.demo import Stages, train_stage
+from lerobot_clip_rt.demo import EVAL_SEED, Stages, train_stage
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
+from lerobot_clip_rt.robots.clip_rt_tabletop import joint_state, step_joint_targets
 from lerobot_clip_rt.robots.config_clip_rt_tabletop import GRIPPER_CLOSED, JOINT_NAMES
 from lerobot_clip_rt.supervision import IMAGE_KEY
 from lerobot_clip_rt.vocabulary import gripper_commands_to_states, gripper_states_before
-
-EVAL_SEED = 1_000_000
-"""Evaluation scenes start here, as the demo's do: no training scene used these seeds."""
 
 
 def joint_dataset(teleop: Path, task: str, output: Path) -> Path:
@@ -78,8 +76,7 @@ def rollout(checkpoint: Path | None, vocabulary: np.ndarray, task: str, episodes
             policy.reset()
         terminated = truncated = False
         while not (terminated or truncated):
-            closed = 0.0 if env.robot.gripper_open else GRIPPER_CLOSED
-            state = np.append(np.degrees(env.joints()), closed).astype(np.float32)
+            state = joint_state(env).astype(np.float32)
             if policy is None:
                 primitive = vocabulary[rng.integers(len(vocabulary))]  # offsets, and the gripper's position
                 target = np.append(state[:6] + primitive[:6], primitive[6])
@@ -88,9 +85,7 @@ def rollout(checkpoint: Path | None, vocabulary: np.ndarray, task: str, episodes
                 batch = {IMAGE_KEY: image, OBS_STATE: torch.from_numpy(state)[None], "task": [env.task_description]}
                 with torch.no_grad():
                     target = postprocessor(policy.select_action(preprocessor(batch)))[0].numpy()
-            close = target[6] >= GRIPPER_CLOSED / 2
-            gripper = -1.0 if close == (not env.robot.gripper_open) else float(not close)
-            observation, _, terminated, truncated, _ = env.step_joints(np.radians(target[:6]), gripper)
+            observation, _, terminated, truncated, _ = step_joint_targets(env, target)
         solved += bool(terminated)
     env.close()
     return solved

@@ -33,6 +33,20 @@ MAX_SCENE_DRAWS = 2000
 """Seeds tried for a scene with the requested instruction before giving up."""
 
 
+def joint_state(env: TabletopEnv) -> np.ndarray:
+    """The arm as a joint-position robot reports it: joints in degrees, then the gripper (0 open,
+    GRIPPER_CLOSED closed), in ``JOINT_NAMES`` order."""
+    return np.append(np.degrees(env.joints()), 0.0 if env.robot.gripper_open else GRIPPER_CLOSED)
+
+
+def step_joint_targets(env: TabletopEnv, targets: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+    """One env step towards absolute targets in ``joint_state``'s units; the gripper closes from
+    half of GRIPPER_CLOSED on. Returns what ``TabletopEnv.step_joints`` does."""
+    close = targets[-1] >= GRIPPER_CLOSED / 2
+    command = GRIPPER_KEEP if close == (not env.robot.gripper_open) else float(not close)
+    return env.step_joints(np.radians(targets[:-1]), command)
+
+
 class ClipRTTabletop(Robot):
     config_class = ClipRTTabletopConfig
     name = "clip_rt_tabletop"
@@ -107,11 +121,7 @@ class ClipRTTabletop(Robot):
         env = self._env()
         if self._scene_over:
             self._new_scene()
-        if self._joints:
-            closed = 0.0 if env.robot.gripper_open else GRIPPER_CLOSED
-            state = np.append(np.degrees(env.joints()), closed)
-        else:
-            state = env.state()
+        state = joint_state(env) if self._joints else env.state()
         self._ticks.observed()
         names = self._state_names
         return {CAMERA: env.camera_image(), **{name: float(v) for name, v in zip(names, state, strict=True)}}
@@ -155,10 +165,7 @@ class ClipRTTabletop(Robot):
         missing = [name for name in JOINT_NAMES if name not in action]
         if missing:
             raise KeyError(f"{self}: the action lacks {missing}; it needs {list(JOINT_NAMES)}")
-        env = self._env()
-        close = action["gripper.pos"] >= GRIPPER_CLOSED / 2
-        command = GRIPPER_KEEP if close == (not env.robot.gripper_open) else float(not close)
-        _, _, terminated, _, _ = env.step_joints(np.radians([action[name] for name in JOINT_NAMES[:-1]]), command)
+        _, _, terminated, _, _ = step_joint_targets(self._env(), np.array([action[name] for name in JOINT_NAMES]))
         if terminated:
             self._end_scene(solved=True)
         return {name: float(action[name]) for name in JOINT_NAMES}
