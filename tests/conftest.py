@@ -1,4 +1,5 @@
-"""Shared fixtures: a tiny real LeRobotDataset with CLIP-RT supervision columns."""
+"""Shared fixtures: a tiny real LeRobotDataset with CLIP-RT supervision columns, scripted demos, a
+local chat endpoint, and the check that a recorded supervision says its action."""
 
 from __future__ import annotations
 
@@ -14,11 +15,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from lerobot_clip_rt.supervision import IMAGE_KEY, SUPERVISION_FEATURES
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS
 
-__all__ = ["IMAGE_KEY"]
+pytest_plugins = ["plugins.llm_endpoint"]
 TASKS = ("point at the red cup", "push the blue dice")
 
 
-def assert_supervision_says_the_action(supervisions: list[str], actions: list[np.ndarray]) -> None:
+def _supervision_says_the_action(supervisions: list[str], actions: list[np.ndarray]) -> None:
     """Each recorded supervision, read back by the offline translator, is its recorded action.
 
     Positions to the 1 mm the texts are written with, angles to half a degree; the gripper
@@ -92,3 +93,9 @@ def collected(tmp_path_factory: pytest.TempPathFactory) -> Path:
     collect(TeleopConfig(tasks=["point", "pick"], episodes=2, operator="scripted", output=root / "teleop"))
     augment_demos(AugmentConfig(input=root / "teleop", output=root / "sta", per_demo=2))
     return root
+
+
+@pytest.fixture
+def assert_supervision_says_the_action():
+    """``check(supervisions, actions)``: each supervision, read back by the offline translator, is its action."""
+    return _supervision_says_the_action

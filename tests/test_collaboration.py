@@ -10,10 +10,8 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import assert_supervision_says_the_action
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from llm_server import chat_server
 
 from lerobot_clip_rt.collaboration import GuidanceConfig, GuidanceError, LLMGuide, RolloutConfig, run
 from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
@@ -88,29 +86,30 @@ def _config(checkpoint: Path, **overrides) -> RolloutConfig:
     return RolloutConfig(policy_path=checkpoint, env=env, **{"episodes": 3, **overrides})
 
 
-def test_llm_guidance_steers_the_rollout_and_survives_bad_replies(checkpoint, caplog):
-    with chat_server() as server:
-        llm = LLMConfig(base_url=server.base_url, model="vision-test", api_key="sk-test-secret", timeout_s=1.0)
-        config = _config(checkpoint, episodes=1, guidance=GuidanceConfig(enable=True, llm=llm))
-        server.reply = VALID
-        events = run(config)["None"]["episodes"][0]["events"]
-        assert all(e["executed"].startswith("move arm to the left") for e in events[:3])  # t=0: x2 and x0
-        request = server.requests[0]["body"]
-        content = request["messages"][1]["content"]
-        assert "point at the" in content[0]["text"] and content[1]["image_url"]["url"].startswith("data:image/png")
-        assert "move arm to the right" in request["messages"][0]["content"]
-        server.raw_body = b"{not json"
-        result = run(config)["None"]
-        assert result["guidance_failures"] == result["episodes"][0]["steps"] > 0
-        server.raw_body, server.delay_s = None, 1.5
-        start = time.monotonic()
-        result = run(config)["None"]
-        steps = result["episodes"][0]["steps"]
-        assert result["guidance_failures"] == steps and time.monotonic() - start < steps * 1.5 + 30
+def test_llm_guidance_steers_the_rollout_and_survives_bad_replies(checkpoint, caplog, chat_server):
+    llm = LLMConfig(base_url=chat_server.base_url, model="vision-test", api_key="sk-test-secret", timeout_s=1.0)
+    config = _config(checkpoint, episodes=1, guidance=GuidanceConfig(enable=True, llm=llm))
+    chat_server.reply = VALID
+    events = run(config)["None"]["episodes"][0]["events"]
+    assert all(e["executed"].startswith("move arm to the left") for e in events[:3])  # t=0: x2 and x0
+    request = chat_server.requests[0]["body"]
+    content = request["messages"][1]["content"]
+    assert "point at the" in content[0]["text"] and content[1]["image_url"]["url"].startswith("data:image/png")
+    assert "move arm to the right" in request["messages"][0]["content"]
+    chat_server.raw_body = b"{not json"
+    result = run(config)["None"]
+    assert result["guidance_failures"] == result["episodes"][0]["steps"] > 0
+    chat_server.raw_body, chat_server.delay_s = None, 1.5
+    start = time.monotonic()
+    result = run(config)["None"]
+    steps = result["episodes"][0]["steps"]
+    assert result["guidance_failures"] == steps and time.monotonic() - start < steps * 1.5 + 30
     assert "CLIP-RT's own scores used" in caplog.text and "sk-test-secret" not in caplog.text
 
 
-def test_scripted_corrections_respect_the_budget_and_are_saved_as_supervision(checkpoint, tmp_path):
+def test_scripted_corrections_respect_the_budget_and_are_saved_as_supervision(
+    checkpoint, tmp_path, assert_supervision_says_the_action
+):
     config = _config(checkpoint, corrector="scripted", budgets=[0, 2, 1000], record_to=tmp_path / "rollouts")
     results = run(config)
     assert results["0"]["mean_corrections"] == 0

@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-from llm_server import chat_server
 
 from lerobot_clip_rt import vocabulary as v
 from lerobot_clip_rt.data.translate import (
@@ -72,36 +71,35 @@ def test_validation_rules():
         validate_action(np.array([0, 0, 0, 0, 0, 0, 0, 0.5]), "half open")
 
 
-def test_llm_translator_against_a_local_endpoint(caplog):
+def test_llm_translator_against_a_local_endpoint(caplog, chat_server):
     secret = "sk-test-secret-123"
-    with chat_server() as server:
-        translator = LLMTranslator(LLMConfig(base_url=server.base_url, model="tiny", api_key=secret, timeout_s=2))
-        # A valid reply: degrees become radians, the table's angles snap to its printed values.
-        server.reply = "[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 45.0, -1]"
-        translation = translator.translate("rotate gripper 45 degrees clockwise")
-        assert translation.primitive_id == v.PRIMITIVE_TEXTS.index("rotate gripper 45 degrees clockwise")
-        server.reply = "Sure! The command is [0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, -1]."
-        assert translator.translate("move left a lot").primitive_id == 15
-        request = server.requests[-1]
-        assert request["path"] == "/v1/chat/completions" and request["body"]["model"] == "tiny"
-        assert "move left a lot" in request["body"]["messages"][-1]["content"]
-        assert request["auth"] == f"Bearer {secret}"
+    translator = LLMTranslator(LLMConfig(base_url=chat_server.base_url, model="tiny", api_key=secret, timeout_s=2))
+    # A valid reply: degrees become radians, the table's angles snap to its printed values.
+    chat_server.reply = "[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 45.0, -1]"
+    translation = translator.translate("rotate gripper 45 degrees clockwise")
+    assert translation.primitive_id == v.PRIMITIVE_TEXTS.index("rotate gripper 45 degrees clockwise")
+    chat_server.reply = "Sure! The command is [0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, -1]."
+    assert translator.translate("move left a lot").primitive_id == 15
+    request = chat_server.requests[-1]
+    assert request["path"] == "/v1/chat/completions" and request["body"]["model"] == "tiny"
+    assert "move left a lot" in request["body"]["messages"][-1]["content"]
+    assert request["auth"] == f"Bearer {secret}"
 
-        # Replies that must ask the operator again, never execute.
-        for bad in ("I would move left.", "[0.1, 0.2]", "[0, 0, 0, 0, 0, 0, 0, -1]", "[0.5, 0, 0, 0, 0, 0, 0, -1]",
-                    "[0.0, 0.1, 0.1, 0, 0, 0, 0, -1]", '["a", 0, 0, 0, 0, 0, 0, -1]'):  # fmt: skip
-            server.reply = bad
-            with pytest.raises(TranslationError):
-                translator.translate("move left")
-
-        server.raw_body = b"{not json"
-        with caplog.at_level(logging.DEBUG), pytest.raises(TranslationError, match="did not answer"):
+    # Replies that must ask the operator again, never execute.
+    for bad in ("I would move left.", "[0.1, 0.2]", "[0, 0, 0, 0, 0, 0, 0, -1]", "[0.5, 0, 0, 0, 0, 0, 0, -1]",
+                "[0.0, 0.1, 0.1, 0, 0, 0, 0, -1]", '["a", 0, 0, 0, 0, 0, 0, -1]'):  # fmt: skip
+        chat_server.reply = bad
+        with pytest.raises(TranslationError):
             translator.translate("move left")
-        server.raw_body = None
 
-        server.delay_s = 1.5
-        slow = LLMTranslator(LLMConfig(base_url=server.base_url, model="tiny", api_key=secret, timeout_s=0.3))
-        with caplog.at_level(logging.DEBUG), pytest.raises(TranslationError, match="Timeout"):
-            slow.translate("move left")
+    chat_server.raw_body = b"{not json"
+    with caplog.at_level(logging.DEBUG), pytest.raises(TranslationError, match="did not answer"):
+        translator.translate("move left")
+    chat_server.raw_body = None
+
+    chat_server.delay_s = 1.5
+    slow = LLMTranslator(LLMConfig(base_url=chat_server.base_url, model="tiny", api_key=secret, timeout_s=0.3))
+    with caplog.at_level(logging.DEBUG), pytest.raises(TranslationError, match="Timeout"):
+        slow.translate("move left")
     assert secret not in caplog.text
     assert secret not in repr(translator.chat.config)

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import assert_supervision_says_the_action
 
 from lerobot_clip_rt.data.augmentation import (
     AugmentConfig,
@@ -178,7 +177,7 @@ def test_a_step_onto_the_workspace_floor_is_kept_unless_the_box_cuts_it_by_more_
     env.close()
 
 
-def test_augmented_episodes_were_executed_and_recorded(collected):
+def test_augmented_episodes_were_executed_and_recorded(collected, assert_supervision_says_the_action):
     demos = episode_directories(collected / "teleop")
     augmented = episode_directories(collected / "sta")
     assert len(demos) == 4 and augmented, "STA should keep some trajectories"

@@ -9,7 +9,6 @@ import numpy as np
 import open_clip
 import pytest
 import torch
-from conftest import IMAGE_KEY
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_policy, make_pre_post_processors
@@ -17,7 +16,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot_clip_rt import ClipRTConfig, ClipRTPlusConfig
 from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
-from lerobot_clip_rt.supervision import VOCABULARY_FILE
+from lerobot_clip_rt.supervision import IMAGE_KEY, VOCABULARY_FILE
 from lerobot_clip_rt.vocabulary import HOLD, LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary, phrase_to_primitive
 
 

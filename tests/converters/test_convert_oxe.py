@@ -20,7 +20,7 @@ from lerobot_clip_rt.converters.rlds import RldsDataset
 from lerobot_clip_rt.converters.tfrecord import parse_example, read_records, serialize_example, write_records
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, label_actions_7d, phrase_to_primitive
 
-FIXTURES = Path(__file__).resolve().parent / "fixtures" / "oxe_rlds"
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "oxe_rlds"
 NAMES = ("fractal20220817_data", "berkeley_autolab_ur5", "taco_play", "viola", "jaco_play")
 
 
@@ -318,7 +318,7 @@ def test_pretraining_config_trains_on_two_processes_with_accelerate(tmp_path):
     dataset = tmp_path / "oxe"
     convert(OxeConvertConfig(inputs=[folder("viola"), folder("jaco_play")], output=dataset, image_size=32, fps=10))
     bin_dir = Path(sys.executable).parent
-    config = Path(__file__).resolve().parents[1] / "configs" / "pretrain_oxe.json"
+    config = Path(__file__).resolve().parents[2] / "configs" / "pretrain_oxe.json"
     result = subprocess.run(
         [str(bin_dir / "accelerate"), "launch", "--multi_gpu", "--num_processes=2", "--num_machines=1",
          "--mixed_precision=no", "--dynamo_backend=no", str(bin_dir / "lerobot-train"), f"--config_path={config}",

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import assert_supervision_says_the_action
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from PIL import Image
 
@@ -20,7 +19,7 @@ from lerobot_clip_rt.supervision import VOCABULARY_FILE
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary
 
 
-def test_converts_collected_and_augmented_episodes(collected, tmp_path):
+def test_converts_collected_and_augmented_episodes(collected, tmp_path, assert_supervision_says_the_action):
     output = tmp_path / "dataset"
     result = subprocess.run(
         [str(Path(sys.executable).parent / "clip-rt-convert"), "teleop",
@@ -119,7 +118,7 @@ def test_push_to_hub_uploads_the_finished_dataset(tmp_path, monkeypatch):
     assert dict(calls)["create_repo"]["repo_type"] == "dataset"
 
 
-def test_human_teleop_session_records_what_the_person_says(tmp_path):
+def test_human_teleop_session_records_what_the_person_says(tmp_path, assert_supervision_says_the_action):
     """`clip-rt-teleop --operator=human` on stdin: refused text executes nothing; done ends it."""
     result = subprocess.run(
         [str(Path(sys.executable).parent / "clip-rt-teleop"), "--tasks=[point]", "--episodes=1",

@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import IMAGE_KEY
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
+from lerobot_clip_rt.supervision import IMAGE_KEY
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
 pytestmark = pytest.mark.slow  # lerobot-train and lerobot-eval as subprocesses

@@ -1,4 +1,5 @@
-"""A real OpenAI-compatible chat endpoint on 127.0.0.1 for tests, with scripted replies."""
+"""A pytest plugin: a real OpenAI-compatible chat endpoint on 127.0.0.1 with scripted replies, as the
+``chat_server`` fixture (a stand-in for a remote LLM)."""
 
 from __future__ import annotations
 
@@ -6,8 +7,9 @@ import json
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+import pytest
 
 
 class ChatServer:
@@ -63,8 +65,9 @@ class ChatServer:
         self.base_url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
 
 
-@contextmanager
+@pytest.fixture
 def chat_server() -> Iterator[ChatServer]:
+    """A running endpoint: set ``reply`` (or ``raw_body``, ``delay_s``), read ``requests``."""
     server = ChatServer()
     thread = threading.Thread(target=server.httpd.serve_forever, daemon=True)
     thread.start()
