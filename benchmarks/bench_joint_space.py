@@ -31,8 +31,8 @@ from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.converters.vocabulary import VocabularyConvertConfig, convert
 from lerobot_clip_rt.converters.writer import DatasetWriter, image_feature
 from lerobot_clip_rt.data.episodes import episode_directories, episode_meta, read_episode
-from lerobot_clip_rt.demo import EVAL_SEED, Stages, train_stage
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
+from lerobot_clip_rt.pipeline import EVAL_SEED, Stages, train_stage
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 from lerobot_clip_rt.robots.clip_rt_tabletop import joint_state, step_joint_targets
 from lerobot_clip_rt.robots.config_clip_rt_tabletop import GRIPPER_CLOSED, JOINT_NAMES

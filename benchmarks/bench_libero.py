@@ -32,7 +32,7 @@ import numpy as np
 from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.converters.libero import LiberoConvertConfig, convert
 from lerobot_clip_rt.data.libero_expert import make_task_env, settle
-from lerobot_clip_rt.demo import Stages, cli_path, run_cli, train_stage
+from lerobot_clip_rt.pipeline import Stages, cli_path, run_cli, train_stage
 
 SUITE, STEP_LIMIT, EVAL_SEED = "libero_object", 280, 7  # the paper's libero_object limit and seed
 

@@ -22,8 +22,8 @@ import torch
 from lerobot.envs.utils import preprocess_observation
 from lerobot.policies.factory import make_pre_post_processors
 
-from lerobot_clip_rt.demo import EVAL_SEED
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
+from lerobot_clip_rt.pipeline import EVAL_SEED
 from lerobot_clip_rt.policies.clip_rt import ClipRTPolicy
 
 

@@ -37,8 +37,8 @@ from torch import Tensor, nn
 from tqdm import tqdm
 
 from lerobot_clip_rt import ClipRTPlusConfig
-from lerobot_clip_rt.demo import EVAL_SEED
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
+from lerobot_clip_rt.pipeline import EVAL_SEED
 from lerobot_clip_rt.policies.clip_rt_plus.modeling_clip_rt_plus import ClipRTPlusPolicy
 from lerobot_clip_rt.policies.common.processor_clip_backbone import clip_image_step
 from lerobot_clip_rt.supervision import IMAGE_KEY, TASK_KEY

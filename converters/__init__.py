@@ -2,3 +2,12 @@
 
 Every converter writes through ``writer.DatasetWriter``; ``clip-rt-convert <source>`` runs one.
 """
+
+# subcommand -> (module, config class, what it reads); a module is imported only when its subcommand runs
+CONVERTERS = {
+    "teleop": ("teleop", "TeleopConvertConfig", "language-teleop, STA and rollout episodes (raw/task_<i>/episode_<j>)"),
+    "oxe": ("oxe", "OxeConvertConfig", "Open X-Embodiment datasets in RLDS / TFDS format"),
+    "libero": ("libero", "LiberoConvertConfig", "LIBERO demonstrations (*_demo.hdf5)"),
+    "transcript": ("transcript", "TranscriptConvertConfig", "a lerobot-record dataset and its language transcript"),
+    "vocabulary": ("vocabulary", "VocabularyConvertConfig", "any LeRobotDataset (e.g. joints): its actions in words"),
+}

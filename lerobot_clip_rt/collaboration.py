@@ -54,7 +54,7 @@ from lerobot_clip_rt.data.session import step_and_record
 from lerobot_clip_rt.data.translate import TRANSLATORS, OfflineTranslator, TranslationError, make_translator
 from lerobot_clip_rt.envs.configuration_tabletop import ClipRTTabletopEnv
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
-from lerobot_clip_rt.errors import ConfigError, parse_config
+from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.llm import ChatClient, LLMConfig, LLMError
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 from lerobot_clip_rt.supervision import TASK_KEY
@@ -397,20 +397,3 @@ def run(config: RolloutConfig) -> dict[str, Any]:
         return results
     finally:
         rollout.close()
-
-
-def main(argv: list[str] | None = None) -> None:
-    logging.basicConfig(level=logging.INFO)
-    config = parse_config(RolloutConfig, args=argv)
-    results = run(config)
-    print(f"{'max corrections':>15s} {'success':>8s} {'mean corrections':>17s} {'guidance failures':>18s}")
-    for budget, result in results.items():
-        print(f"{budget:>15s} {result['success_rate']:8.0%} {result['mean_corrections']:17.1f} "
-              f"{result['guidance_failures']:18d}")  # fmt: skip
-    if config.record_to:
-        config.record_to.mkdir(parents=True, exist_ok=True)
-        (config.record_to / "rollout_results.json").write_text(json.dumps(results, indent=2))
-
-
-if __name__ == "__main__":
-    main()

@@ -23,36 +23,26 @@ random initialisation.
 from __future__ import annotations
 
 import json
-import logging
 import os
 import random
-import re
-import shutil
-import subprocess
-import sys
-import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
 from lerobot_clip_rt.data.augmentation import AugmentConfig, augment_demos
 from lerobot_clip_rt.data.episodes import episode_directories, episode_index, episode_path, task_folder
-from lerobot_clip_rt.data.teleop import TeleopConfig, collect
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
 from lerobot_clip_rt.envs.tasks import expand_task_sets
-from lerobot_clip_rt.errors import ConfigError, parse_config
+from lerobot_clip_rt.errors import ConfigError
+from lerobot_clip_rt.pipeline import EVAL_SEED, Stages, cli_path, run_cli, teleop_stage, train_stage
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
 METHODS = ("clip_rt", "passive", "action", "zero", "clip_rt_plus")
-EVAL_SEED = 1_000_000
-"""Evaluation episodes use seeds from EVAL_SEED + seed: scripted teleop draws its scenes from
-seeds below 100,000 x (seed + 1), so no evaluated scene was ever a training scene."""
 EVAL_VIDEO_SIZE = 128
 """Frame size of the videos lerobot-eval records of its first ten episodes: a 128 px frame renders
 in about half the time of the env's default 256 px."""
@@ -104,46 +94,6 @@ class DemoConfig:
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown:
             raise ConfigError(f"unknown methods {unknown}; choose from {', '.join(METHODS)}")
-
-
-class Stages:
-    """Runs a stage once: its folder gets a ``.done`` marker when it finishes."""
-
-    def __init__(self, root: Path, redo: bool, command: str = "demo"):
-        self.root, self.redo, self.command = root, redo, command
-
-    def run(self, name: str, work: Callable[[Path], object], *, title: str) -> Path:
-        folder = self.root / name
-        if (folder / ".done").exists() and not self.redo:
-            print(f"[{self.command}] {title}: reusing {folder}")
-            return folder
-        shutil.rmtree(folder, ignore_errors=True)
-        folder.mkdir(parents=True)
-        start = time.perf_counter()
-        print(f"[{self.command}] {title} ...")
-        work(folder)
-        (folder / ".done").write_text(f"{time.perf_counter() - start:.1f}\n")
-        print(f"[{self.command}] {title}: done in {time.perf_counter() - start:.0f} s")
-        return folder
-
-
-def cli_path(name: str) -> str:
-    return str(Path(sys.executable).parent / name)
-
-
-def run_cli(command: list[str], log: Path, total: int | None, desc: str, extra_env: dict | None = None) -> None:
-    """Run a LeRobot CLI, keep its full output in ``log``, show a progress bar from its step logs."""
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "WANDB_MODE": "disabled", **(extra_env or {})}
-    with log.open("w") as sink, tqdm(total=total, desc=desc, unit="step") as bar:
-        process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
-        for line in process.stdout:
-            sink.write(line)
-            # LeRobot's own tqdm bar ("| 2650/3000 [") is exact; its log lines round ("step:3K")
-            done = re.findall(r"\|\s*(\d+)/\d+ \[", line)
-            if done and total:
-                bar.update(int(done[-1]) - bar.n)
-        if process.wait() != 0:
-            raise RuntimeError(f"{command[0]} failed; see {log}")
 
 
 def _subset(source: Path, target: Path, demos_per_task: int) -> None:
@@ -242,62 +192,6 @@ def run_demo(config: DemoConfig) -> dict:
     return results
 
 
-def teleop_stage(
-    stages: Stages, tasks: list[str], demos_per_task: int, seed: int, image_size: int, distractors: int | None,
-    number: str, workers: int,
-) -> Path:  # fmt: skip
-    """The scripted operator's language teleop on ``tasks`` as stage ``teleop``; returns its folder."""
-    return stages.run(
-        "teleop",
-        lambda d: collect(TeleopConfig(tasks=tasks, episodes=demos_per_task, operator="scripted", output=d, seed=seed,
-                                       image_size=image_size, distractors=distractors, workers=workers)),
-        title=f"{number} scripted language teleop, {demos_per_task} demos x {len(tasks)} tasks",
-    )  # fmt: skip
-
-
-def train_stage(
-    stages: Stages,
-    name: str,
-    data: Path,
-    train_config: Path,
-    steps: int | None,
-    seed: int,
-    init_from: Path | None = None,
-    overrides: dict | None = None,
-    title: str = "lerobot-train",
-) -> Path:
-    """``lerobot-train`` on ``data`` as stage ``train/<name>``; returns its last pretrained_model folder.
-
-    With ``init_from`` the run fine-tunes that checkpoint (``--policy.path``). LeRobot then takes
-    the policy settings from the checkpoint, so the train config's policy section is passed on
-    the command line (the optimiser and schedule of this run, not of the pretraining run).
-    ``steps`` None takes the train config's.
-    """
-    train_settings = json.loads(train_config.read_text())
-    steps = steps or train_settings["steps"]
-    policy: list[str] = []
-    if init_from is not None:
-        own = ("type", "clip_model", "clip_pretrained")
-        kept = {k: v for k, v in train_settings["policy"].items() if k not in own}
-        policy = [f"--policy.path={init_from}", *(f"--policy.{k}={_cli_value(v)}" for k, v in kept.items())]
-
-    def work(folder: Path) -> None:
-        command = [
-            cli_path("lerobot-train"), f"--config_path={train_config}", *policy, f"--dataset.root={data}",
-            f"--dataset.repo_id=local/{name}", f"--output_dir={folder / 'run'}", f"--steps={steps}",
-            f"--seed={seed}", *(f"--{k}={v}" for k, v in (overrides or {}).items()),
-        ]  # fmt: skip
-        run_cli(command, folder / "train.log", steps, f"train {name}")
-
-    return (
-        stages.run(f"train/{name}", work, title=f"{title} {name}") / "run" / "checkpoints" / "last" / "pretrained_model"
-    )
-
-
-def _cli_value(value: object) -> str:
-    return value if isinstance(value, str) else json.dumps(value)
-
-
 def _evaluate(stages: Stages, name: str, checkpoint: Path | None, task: str, config: DemoConfig) -> float:
     def work(folder: Path) -> None:
         policy = [f"--policy.path={checkpoint}"] if checkpoint else [
@@ -363,10 +257,3 @@ def _plots(config: DemoConfig, results: dict, checkpoints: dict[str, Path | None
     if checkpoints.get("clip_rt"):
         plot_tsne(checkpoints["clip_rt"], plots / "primitive_tsne.png")
     print(f"[demo] 6/6 plots in {plots}")
-
-
-def main() -> None:
-    logging.basicConfig(level=logging.WARNING)
-    # The demo's datasets hold images, not videos: LeRobot's video-decoder fallback notice is noise here.
-    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
-    run_demo(parse_config(DemoConfig))

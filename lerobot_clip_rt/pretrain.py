@@ -15,7 +15,6 @@ with the env's distractors, with paraphrased supervision; it is converted and tr
 
 from __future__ import annotations
 
-import logging
 import os
 import time
 from dataclasses import dataclass, field
@@ -23,9 +22,9 @@ from pathlib import Path
 
 from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
-from lerobot_clip_rt.demo import Stages, teleop_stage, train_stage
 from lerobot_clip_rt.envs.tasks import TASKS
-from lerobot_clip_rt.errors import ConfigError, parse_config
+from lerobot_clip_rt.errors import ConfigError
+from lerobot_clip_rt.pipeline import Stages, teleop_stage, train_stage
 
 
 @dataclass
@@ -94,9 +93,3 @@ def pretrain(config: PretrainConfig) -> Path:
     )
     print(f"[pretrain] {', '.join(config.tasks)} -> {checkpoint} ({time.perf_counter() - start:.0f} s)")
     return checkpoint
-
-
-def main() -> None:
-    logging.basicConfig(level=logging.WARNING)
-    logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)
-    pretrain(parse_config(PretrainConfig))

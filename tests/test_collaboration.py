@@ -18,10 +18,10 @@ from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
 from lerobot_clip_rt.data.episodes import episode_directories, episode_meta, read_episode
 from lerobot_clip_rt.envs.configuration_tabletop import ClipRTTabletopEnv
 from lerobot_clip_rt.llm import LLMConfig
-from lerobot_clip_rt.plots import main as plot_main
 from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipRTConfig
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
 from lerobot_clip_rt.policies.clip_rt.processor_clip_rt import make_clip_rt_pre_post_processors
+from lerobot_clip_rt.scripts.clip_rt_plot import main as plot_main
 from lerobot_clip_rt.vocabulary import PRIMITIVE_TEXTS
 
 VALID = "{'Appropriate': ['move arm to the left'], 'Inappropriate': ['move arm to the right', 'move arm back']}"

@@ -52,7 +52,7 @@ from lerobot_clip_rt.data.episodes import (
 )
 from lerobot_clip_rt.data.session import step_and_record
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
-from lerobot_clip_rt.errors import ConfigError, parse_config
+from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.vocabulary import (
     GRIPPER_KEEP,
     GRIPPER_OPEN,
@@ -380,14 +380,3 @@ def _augment_demo(
         writer.finish(steps=report.recorded)
         counts["kept"] += 1
         counts["frames"] += report.recorded
-
-
-def main() -> None:
-    config = parse_config(AugmentConfig)
-    logging.basicConfig(level=logging.INFO)
-    counts = augment_demos(config)
-    print(
-        f"STA: {counts['demos']} demos -> {counts['kept']} augmented trajectories kept "
-        f"({counts['existed']} existed, {counts['kept'] - counts['existed']} new with {counts['frames']} frames), "
-        f"{counts['dropped']} dropped"
-    )

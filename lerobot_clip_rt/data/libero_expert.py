@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib.util import find_spec
@@ -44,7 +43,7 @@ from tqdm import tqdm
 
 from lerobot_clip_rt.converters.libero import OSC_MAX_ROTATION_RAD, OSC_MAX_TRANSLATION_M
 from lerobot_clip_rt.envs.libero_setup import ensure_libero_init_states
-from lerobot_clip_rt.errors import ConfigError, parse_config
+from lerobot_clip_rt.errors import ConfigError
 
 GRIPPER_OPEN, GRIPPER_CLOSE = -1.0, 1.0
 WAIT_STEPS = 10
@@ -477,9 +476,3 @@ def collect(config: LiberoDemosConfig) -> list[dict]:
     for report in reports:
         print(f"task {report['task_id']} ({report['task']}): {report['demos']} demos, {report['attempts']} init states")
     return reports
-
-
-def main() -> None:
-    logging.basicConfig(level=logging.WARNING)
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    collect(parse_config(LiberoDemosConfig))

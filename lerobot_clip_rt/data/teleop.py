@@ -13,7 +13,6 @@ folder (``raw/task_<i>``, the authors' layout) names its task in ``task.json``.
 
 from __future__ import annotations
 
-import logging
 import multiprocessing
 import os
 import random
@@ -31,14 +30,13 @@ from lerobot_clip_rt.data.episodes import (
     claim_task_folder,
     count_complete,
     next_free_episode,
-    task_folder,
 )
 from lerobot_clip_rt.data.operator import ScriptedOperator
 from lerobot_clip_rt.data.session import EpisodeOutcome, Translator, run_episode
 from lerobot_clip_rt.data.translate import TRANSLATORS, make_translator
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import TASK_SETS, TASKS, expand_task_sets
-from lerobot_clip_rt.errors import ConfigError, parse_config
+from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.llm import LLMConfig
 
 
@@ -180,17 +178,3 @@ def _run(
     console = HumanConsole(config.output / "current_view.png")
     print(f"\ninstruction: {env.task_description}   (type 'done' to end the episode, 'help' for the motions)")
     return run_episode(env, console.say, translator, writer, console.tell, max_utterances=10_000)
-
-
-def main() -> None:
-    config = parse_config(TeleopConfig)
-    logging.basicConfig(level=logging.INFO)
-    try:
-        report = collect(config)
-    except OperatorQuit:
-        print(f"\nstopped: the unfinished episode was discarded; complete episodes are kept in {config.output} "
-              "(rerun to continue)")  # fmt: skip
-        return
-    for task, stats in report.items():
-        print(f"{task} ({task_folder(config.output, config.tasks.index(task))}): {stats['existed']} existed, "
-              f"{stats['kept'] - stats['existed']} new, {stats['failed']} failed attempts discarded")  # fmt: skip

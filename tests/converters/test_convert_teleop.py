@@ -181,7 +181,7 @@ def test_task_folders_name_their_task_and_a_rerun_reports_existing_episodes(tmp_
 
 
 def test_convert_help_lists_sources_and_describes_every_option(capsys):
-    from lerobot_clip_rt.converters.cli import main
+    from lerobot_clip_rt.scripts.clip_rt_convert import main
 
     main(["--help"])
     listing = capsys.readouterr().out

@@ -13,8 +13,8 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 
 from lerobot_clip_rt import ClipRTConfig
-from lerobot_clip_rt.converters.cli import main as convert_cli
 from lerobot_clip_rt.converters.vocabulary import VocabularyConvertConfig, convert
+from lerobot_clip_rt.scripts.clip_rt_convert import main as convert_cli
 from lerobot_clip_rt.supervision import VOCABULARY_FILE
 
 SO101_JOINTS = ["shoulder_pan.pos", "shoulder_lift.pos", "elbow_flex.pos", "wrist_flex.pos", "wrist_roll.pos",

@@ -1,4 +1,13 @@
-"""``clip-rt-convert <source> [--options]``: one subcommand per data source."""
+"""``clip-rt-convert <source> [--options]``: robot data into a LeRobotDataset (v3) with CLIP-RT's
+supervision columns, one subcommand per source (``lerobot_clip_rt.converters``).
+
+Examples::
+
+    clip-rt-convert teleop --inputs='[outputs/teleop,outputs/sta]' --output=outputs/dataset
+    clip-rt-convert libero --inputs='[data/libero_object]' --output=outputs/libero_object
+    clip-rt-convert --help
+    clip-rt-convert oxe --help
+"""
 
 from __future__ import annotations
 
@@ -6,16 +15,9 @@ import logging
 import sys
 from importlib import import_module
 
+from lerobot_clip_rt.converters import CONVERTERS
 from lerobot_clip_rt.errors import parse_config
 
-# subcommand -> (module, config class, what it reads); a module is imported only when its subcommand runs
-CONVERTERS = {
-    "teleop": ("teleop", "TeleopConvertConfig", "language-teleop, STA and rollout episodes (raw/task_<i>/episode_<j>)"),
-    "oxe": ("oxe", "OxeConvertConfig", "Open X-Embodiment datasets in RLDS / TFDS format"),
-    "libero": ("libero", "LiberoConvertConfig", "LIBERO demonstrations (*_demo.hdf5)"),
-    "transcript": ("transcript", "TranscriptConvertConfig", "a lerobot-record dataset and its language transcript"),
-    "vocabulary": ("vocabulary", "VocabularyConvertConfig", "any LeRobotDataset (e.g. joints): its actions in words"),
-}
 USAGE = "usage: clip-rt-convert {" + ",".join(CONVERTERS) + "} [--help] [--option=value ...]"
 
 
@@ -37,8 +39,12 @@ def main(argv: list[str] | None = None) -> None:
             print(f"\nerror: unknown source '{argv[0]}'", file=sys.stderr)
         raise SystemExit(2)
     module_name, config_name, _ = CONVERTERS[argv[0]]
-    module = import_module(f"{__package__}.{module_name}")
+    module = import_module(f"lerobot_clip_rt.converters.{module_name}")
     logging.basicConfig(level=logging.INFO)
     config = parse_config(getattr(module, config_name), args=argv[1:])
     counts = module.convert(config)
     print(f"{argv[0]}: " + ", ".join(f"{k}={v}" for k, v in counts.items()) + f" -> {config.output}")
+
+
+if __name__ == "__main__":
+    main()
