@@ -12,6 +12,7 @@ pretrained weights and trains on a CPU in minutes.
 
 from __future__ import annotations
 
+import copy
 import difflib
 import logging
 from collections.abc import Callable
@@ -81,7 +82,8 @@ class ClipBackbone(nn.Module):
 
     Text embeddings used at inference (primitives, instructions) are cached; the cache is
     dropped whenever the weights may have changed: a training forward, ``load_state_dict``,
-    and moves between devices or dtypes.
+    and moves between devices or dtypes. So is the image tower's copy in ``inference_dtype``
+    (bfloat16 inference), which ``infer_image`` runs.
     """
 
     def __init__(
@@ -91,6 +93,7 @@ class ClipBackbone(nn.Module):
         instruction_prompt: str,
         load_weights: bool = True,
         logit_bias_init: float | None = None,
+        inference_dtype: torch.dtype = torch.float32,
     ):
         super().__init__()
         # Only an explicit bias overrides the model config's (clip-rt-tiny's JSON sets one).
@@ -114,6 +117,10 @@ class ClipBackbone(nn.Module):
         self.instruction_prompt = instruction_prompt
         self._text_cache: dict[tuple[bool, tuple[str, ...]], Tensor] = {}
         self._token_cache: dict[str, Tensor] = {}
+        self.inference_dtype = inference_dtype
+        self._inference_tower: list[nn.Module] = []
+        """A copy of the image tower in ``inference_dtype`` (held in a list: not a submodule, so not
+        in checkpoints), made at the first inference step and dropped with the text cache."""
         # open_clip's CLIP text tower with a causal mask, argmax (end-of-text) pooling and
         # SimpleTokenizer's zero padding: the case where trailing padding can be skipped exactly.
         self._trims_padding = (
@@ -168,6 +175,7 @@ class ClipBackbone(nn.Module):
 
     def invalidate_cache(self) -> None:
         self._text_cache.clear()
+        self._inference_tower.clear()
 
     def _apply(self, fn: Callable, recurse: bool = True) -> ClipBackbone:
         self.invalidate_cache()
@@ -185,6 +193,20 @@ class ClipBackbone(nn.Module):
         layout, which is as fast and which LeRobot's checkpoints (safetensors) require.
         """
         return self.clip.encode_image(images.contiguous(memory_format=torch.channels_last))
+
+    @torch.no_grad()
+    def infer_image(self, images: Tensor) -> Tensor:
+        """``encode_image`` for inference, with the image tower in ``inference_dtype``; float32 out.
+
+        On a CPU with AVX512-BF16 (and on a GPU) a bfloat16 tower takes about a third of the
+        float32 time (``benchmarks/bench_inference.py``); training never runs it.
+        """
+        if self.inference_dtype == torch.float32:
+            return self.encode_image(images)
+        if not self._inference_tower:
+            self._inference_tower.append(copy.deepcopy(self.clip.visual).to(self.inference_dtype).eval())
+        images = images.to(self.inference_dtype).contiguous(memory_format=torch.channels_last)
+        return self._inference_tower[0](images).float()
 
     def encode_text(self, texts: list[str]) -> Tensor:
         """Raw text embeddings; each distinct string is encoded once."""

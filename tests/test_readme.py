@@ -36,7 +36,8 @@ PLUGIN_TYPES = {"policy": PreTrainedConfig, "env": EnvConfig, "robot": RobotConf
 
 def readme_commands() -> list[list[str]]:
     """Each command line of the README's bash blocks, continuation lines joined, as argv; the
-    placeholders a user fills in (``<you>``, ``$USER``, ``=...``, ``...``, an optional ``[--flag]``) filled or dropped."""
+    placeholders a user fills in (``<you>``, ``$USER``, ``=...``, ``...``, an optional
+    ``[--flag]``) filled in or dropped."""
     commands = []
     for block in re.findall(r"```bash\n(.*?)```", README.read_text(), re.S):
         for line in re.sub(r"\\\n\s*", " ", block).splitlines():

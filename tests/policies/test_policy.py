@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import pickle
+import random
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import open_clip
@@ -121,6 +123,31 @@ def test_select_action_returns_lookup_vectors_and_ranks(trained):
     assert scores == sorted(scores, reverse=True)
     best = PRIMITIVE_TEXTS.index(ranked[0][0][0])
     np.testing.assert_allclose(action[0].numpy(), LOOKUP_TABLE[best])
+
+
+def test_bfloat16_inference_runs_a_copy_of_the_image_tower_and_leaves_training_in_float32(trained):
+    dataset, policy, preprocessor, _ = trained
+    bf16 = make_policy(replace(policy.config, inference_dtype="bfloat16"), ds_meta=dataset.meta)
+    bf16.load_state_dict(policy.state_dict())
+    batch = _batch(dataset, list(range(8)), preprocessor)
+    policy.eval(), bf16.eval()
+    scores, bf16_scores = policy.score_primitives(batch), bf16.score_primitives(batch)
+    assert bf16_scores.dtype == torch.float32 and not torch.equal(scores, bf16_scores)  # it ran in bfloat16
+    torch.testing.assert_close(bf16_scores, scores, atol=0.02, rtol=0)
+    tower = bf16.backbone._inference_tower[0]
+    assert next(tower.parameters()).dtype == torch.bfloat16
+    assert set(bf16.state_dict()) == set(policy.state_dict())  # the copy is not saved with the policy
+    assert all(v.dtype == torch.float32 for v in bf16.state_dict().values() if v.is_floating_point())
+    # Training runs the float32 tower and drops the copy: the weights are about to change.
+    policy.train(), bf16.train()
+    losses = []
+    for model in (policy, bf16):  # the same crops and paraphrases for both
+        torch.manual_seed(0), random.seed(0)
+        losses.append(model.forward(batch)[0].item())
+    assert losses[1] == pytest.approx(losses[0], abs=1e-6)
+    assert not bf16.backbone._inference_tower
+    with pytest.raises(ConfigError, match="inference_dtype"):
+        ClipRTConfig(clip_model="clip-rt-tiny", device="cpu", inference_dtype="float16")
 
 
 def test_custom_primitives_at_inference_without_retraining(trained, tmp_path):

@@ -13,6 +13,8 @@ from lerobot.utils.constants import ACTION
 from lerobot_clip_rt.backbone import DEFAULT_INSTRUCTION_PROMPT, resolve_pretrained
 from lerobot_clip_rt.errors import ConfigError
 
+INFERENCE_DTYPES = ("float32", "bfloat16")
+
 
 @dataclass
 class ClipBackboneConfig(PreTrainedConfig):
@@ -36,6 +38,11 @@ class ClipBackboneConfig(PreTrainedConfig):
     # table is two thirds of its parameters and a third of each CPU step, while the vocabulary's
     # texts use a few hundred tokens; the rest of the text tower still trains.
     freeze_token_embedding: bool = False
+    # Precision of the image tower outside training (select_action, lerobot-eval, rollouts):
+    # "bfloat16" runs a bfloat16 copy of it, about 3x faster on a CPU with AVX512-BF16 or on a
+    # GPU, choosing the float32 primitive on >= 99% of frames (benchmarks/README.md). Training
+    # always runs in float32.
+    inference_dtype: str = "float32"
 
     # The backbone sees CLIP-normalised images (the processor applies open_clip's mean/std),
     # and the actions are used in their own units: nothing else is normalised.
@@ -59,6 +66,10 @@ class ClipBackboneConfig(PreTrainedConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         self.clip_pretrained = resolve_pretrained(self.clip_model, self.clip_pretrained)
+        if self.inference_dtype not in INFERENCE_DTYPES:
+            raise ConfigError(
+                f"inference_dtype must be one of {', '.join(INFERENCE_DTYPES)}, got '{self.inference_dtype}'"
+            )
         low, high = self.train_crop_scale
         if not 0 < low <= high <= 1:
             raise ConfigError(f"train_crop_scale must satisfy 0 < low <= high <= 1, got {self.train_crop_scale}")

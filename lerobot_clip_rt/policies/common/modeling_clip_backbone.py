@@ -34,6 +34,7 @@ class ClipBackbonePolicy(PreTrainedPolicy):
             config.instruction_prompt,
             load_weights=load_backbone_weights,
             logit_bias_init=logit_bias_init,
+            inference_dtype=getattr(torch, config.inference_dtype),
         )
         if config.freeze_token_embedding:
             self.backbone.clip.token_embedding.requires_grad_(False)
@@ -68,7 +69,7 @@ class ClipBackbonePolicy(PreTrainedPolicy):
         """
         images = batch[self.config.camera_key]
         if not for_loss:
-            return self.backbone.encode_image(images), self.backbone.cached_instructions(_tasks(batch))
+            return self.backbone.infer_image(images), self.backbone.cached_instructions(_tasks(batch))
         self.backbone.invalidate_cache()
         if self.training:
             images = torch.stack([self._train_crop(image) for image in images])
