@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from lerobot_clip_rt.data.operator import ScriptedOperator, plan
+from lerobot_clip_rt.data.operator import ScriptedOperator
 from lerobot_clip_rt.data.teleop import TeleopConfig
 from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.demo import DemoConfig
@@ -336,7 +336,7 @@ def test_the_scoop_pours_only_once_tilted_past_60_degrees_and_the_food_must_land
 
     def pour_at(offset: np.ndarray, tilts: int) -> bool:
         env.reset(seed=5)
-        over_the_bowl = next(plan(env)).target()  # the scripted operator's first sub-goal
+        over_the_bowl = next(env.task.plan(env)).target()  # the scripted operator's first sub-goal
         _go(env, over_the_bowl + np.array([*offset, 0]))
         for _ in range(tilts):
             env.step(tilt_down_45)

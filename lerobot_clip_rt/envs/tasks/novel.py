@@ -1,402 +1,229 @@
-"""The paper's Common and Novel tasks in the tabletop sim: scene sampling, instructions and success checks.
-
-The nine Common tasks (Appendix H): Point, Pick, Place, Push, Move, Knock Over, Flip, Slide and
-Pull; the nine Novel tasks: Draw a Line, Pour, Open the Cabinet, Play with the Car, Close the
-Laptop, Erase the Whiteboard, Open the Trashcan, Stamp and Hide. Each episode draws object kinds,
-colours and placements from the env's seed; the instruction is phrased like the paper's ("point
-at the yellow cup", "push the red dice to the blue dice", "pull out the tissue").
-"""
+"""The paper's nine Novel tasks (Appendix H): Draw a Line, Pour, Open the Cabinet, Play with the Car,
+Close the Laptop, Erase the Whiteboard, Open the Trashcan, Stamp and Hide. Each task class draws
+its scene, phrases the instruction, judges success and plans the scripted operator's sub-goals
+(``plan``, built from ``lerobot_clip_rt.envs.skills``)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from lerobot_clip_rt.envs.scene import (
-    BEAR_RADIUS,
     BIN_HALF,
+    BIN_LID_HALF,
     BOARD_HALF,
     BOWL_HALF_HEIGHT,
     BOWL_RADIUS,
     CABINET_HALF,
     CABINET_HANDLE,
-    CAR_HALF,
-    COVER_CUP_HALF_HEIGHT,
     COVER_CUP_RADIUS,
     COVER_CUP_WALL,
-    CUP_HALF_HEIGHT,
-    CUPS,
-    DICE,
-    DIE_HALF,
     ERASER_HALF,
-    FINGER_OPEN,
     FOOD,
-    FOOD_RADIUS,
     LAPTOP_HALF,
+    LID_HALF,
     LID_OPEN_RAD,
     MARKER_HALF_LENGTH,
     PLATE_HALF_HEIGHT,
     PLATE_RADIUS,
-    PLATES,
     SCOOP_TRAY_CENTRE,
     SCOOP_TRAY_HALF,
     STAMP_HALF,
-    TISSUE_BOX_HALF,
-    TISSUE_HALF,
-    WALL,
+)
+from lerobot_clip_rt.envs.skills import (
+    SAFE_HEIGHT,
+    Gripper,
+    Reach,
+    SubGoal,
+    Turn,
+    body_position,
+    grasp,
+    grasp_and_turn_over,
+    lift,
+    pick_up,
+    put_down_on,
+    tcp_above_bottom,
+    top_of,
+)
+from lerobot_clip_rt.envs.tasks.base import (
+    COLORS,
+    KIND_OF,
+    CupTask,
+    Episode,
+    Task,
+    _cup_standing,
+    _fixtures_and_distractors,
+    _hold,
+    _place_clear_of,
 )
 
-if TYPE_CHECKING:  # the tasks only call the robot they are given; no MuJoCo import for their names
+if TYPE_CHECKING:  # the tasks only call the robot and env they are given; no MuJoCo import for their names
     from lerobot_clip_rt.envs.robot import TabletopRobot
-
-COLORS = {
-    "red": (0.85, 0.12, 0.1, 1),
-    "green": (0.15, 0.7, 0.2, 1),
-    "blue": (0.12, 0.3, 0.9, 1),
-    "yellow": (0.95, 0.85, 0.1, 1),
-    "purple": (0.55, 0.2, 0.75, 1),
-    "orange": (0.98, 0.5, 0.05, 1),
-}
-KIND_OF = {**{f"cup{i}": "cup" for i in range(CUPS)}, **{f"dice{i}": "dice" for i in range(DICE)}}
-KIND_OF.update({f"plate{i}": "plate" for i in range(PLATES)})
-KIND_OF.update({"tissue_box": "tissue box", "tissue": "tissue", "laptop": "laptop", "car": "car"})
-KIND_OF.update({"trash_bin": "trashcan", "stamp": "stamp", "cover_cup": "plastic cup", "bear": "toy bear"})
-KIND_OF.update({"marker": "marker", "whiteboard": "whiteboard", "eraser": "eraser", "scoop": "scoop", "bowl": "bowl"})
-KIND_OF.update({f"food{i}": "dog food" for i in range(FOOD)})
-KIND_OF["cabinet"] = "cabinet"
-REST_HEIGHT = {
-    "cup": CUP_HALF_HEIGHT, "dice": DIE_HALF, "plate": PLATE_HALF_HEIGHT, "tissue box": TISSUE_BOX_HALF[2],
-    "car": CAR_HALF[2], "eraser": ERASER_HALF[2], "whiteboard": BOARD_HALF[2], "marker": MARKER_HALF_LENGTH,
-    "stamp": STAMP_HALF[2], "bowl": BOWL_HALF_HEIGHT, "dog food": FOOD_RADIUS,
-    "plastic cup": COVER_CUP_HALF_HEIGHT, "toy bear": BEAR_RADIUS, "cabinet": CABINET_HALF[2],
-}  # fmt: skip
-PLACEMENT_LOW, PLACEMENT_HIGH = np.array([0.35, -0.22]), np.array([0.62, 0.22])
-MIN_SEPARATION = 0.11
+    from lerobot_clip_rt.envs.tabletop import TabletopEnv
 
 
-@dataclass
-class Episode:
-    """What one reset drew, and what the success checks track along the way."""
-
-    instruction: str
-    target: str
-    reference: str | None = None
-    colors: dict[str, str] = field(default_factory=dict)
-    lifted: bool = False
-    """The target was carried higher than 8 cm."""
-    grasped: bool = False
-    """The target was held at some step."""
-    peak_lift: float = 0.0
-    """How far above its resting height the target was carried (m)."""
-    progress: dict = field(default_factory=dict)
-    """What a task keeps track of between steps (``Task.after_step``)."""
-
-    def describe(self, body: str) -> str:
-        return f"{self.colors[body]} {KIND_OF[body]}"
-
-
-class Task:
-    """Base: draws a scene; subclasses phrase the instruction and judge success."""
-
-    name: str
-    max_steps: int
-    objects: tuple[str, ...]
-    """Kinds on the table: the target first, then the reference, then distractors."""
-    needed: int = 1
-    """How many of ``objects`` the task itself uses (the rest are distractors)."""
-
-    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        """Draw a scene; ``distractors`` caps the extra objects (None: the task's default)."""
-        bodies = self._draw_bodies(rng)
-        if distractors is not None:
-            bodies = bodies[: self.needed + distractors]
-        for body in KIND_OF:
-            robot.set_in_scene(body, body in bodies)
-        colors = dict(zip(bodies, rng.choice(list(COLORS), size=len(bodies), replace=False), strict=True))
-        for body, color in colors.items():
-            robot.set_color(body, COLORS[color])
-        placed = dict(zip(bodies, _placements(rng, len(bodies)), strict=True))
-        for body, xy in placed.items():
-            robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
-        episode = Episode(instruction="", target=bodies[0], reference=bodies[1] if len(bodies) > 1 else None)
-        episode.colors = colors
-        self.prepare(robot, rng, episode, placed)
-        episode.instruction = self.instruction(episode)
-        return episode
-
-    def prepare(
-        self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
-    ) -> None:
-        """What a task draws or sets once the objects are placed (``placed``: body -> xy, in draw order)
-        and before it is phrased; most tasks: nothing."""
-
-    def _draw_bodies(self, rng: np.random.Generator) -> list[str]:
-        pools = _shuffled_pools(rng)
-        return [pools[kind].pop() for kind in self._kinds(rng)]
-
-    def _kinds(self, rng: np.random.Generator) -> tuple[str, ...]:
-        return self.objects
-
-    def instruction(self, episode: Episode) -> str:
-        raise NotImplementedError
-
-    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        raise NotImplementedError
-
-    def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
-        """Mechanisms the physics does not model (a pull-back car's spring); most tasks have none."""
-
-
-def _shuffled_pools(rng: np.random.Generator) -> dict[str, list[str]]:
-    """The pool's cups, dice and plates, each in a random order (and the one car, stamp, plastic cup, toy bear)."""
-    kinds = ("cup", "dice", "plate", "car", "stamp", "plastic cup", "toy bear")
-    pools = {kind: [b for b, k in KIND_OF.items() if k == kind] for kind in kinds}
-    for pool in pools.values():
-        rng.shuffle(pool)
-    return pools
-
-
-def _fixtures_and_distractors(
-    robot: TabletopRobot,
-    rng: np.random.Generator,
-    fixtures: tuple[str, ...],
-    colored: tuple[str, ...],
-    distractors: int | None,
-) -> tuple[list[str], dict[str, str]]:
-    """Scene set-up of the tasks built around one object (a tissue box, a laptop, a trashcan): it
-    and up to two distractors (a cup, a die; None: both) are put in the scene, ``colored`` and the
-    distractors get random colours. Returns the distractors and the colours; the caller places them."""
-    pools = _shuffled_pools(rng)
-    extra = [pools["cup"].pop(), pools["dice"].pop()][: 2 if distractors is None else distractors]
-    for body in KIND_OF:
-        robot.set_in_scene(body, body in (*fixtures, *extra))
-    names = [*colored, *extra]
-    colors = dict(zip(names, rng.choice(list(COLORS), size=len(names), replace=False), strict=True))
-    for body, color in colors.items():
-        robot.set_color(body, COLORS[color])
-    return extra, colors
-
-
-def _place_clear_of(
-    robot: TabletopRobot,
-    rng: np.random.Generator,
-    bodies: list[str],
-    centre: np.ndarray,
-    clearance: float | np.ndarray = 0.2,
-    taken: tuple[np.ndarray, ...] = (),
-) -> None:
-    """Place ``bodies`` at random on the table clear of a large object at ``centre``: at least
-    ``clearance`` from it, or, given half extents (x, y), 4 cm outside that rectangle (a board),
-    and ``MIN_SEPARATION`` from each other and from the ``taken`` spots."""
-    placed = list(taken)
-    for body in bodies:
-        for _ in range(10_000):
-            xy = rng.uniform(PLACEMENT_LOW, PLACEMENT_HIGH)
-            if np.ndim(clearance):
-                clear = bool(np.any(np.abs(xy - centre) > np.asarray(clearance) + 0.04))
+def _clip_to_rectangle(
+    start: np.ndarray, end: np.ndarray, centre: np.ndarray, half: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The part of the segment ``start``-``end`` inside the axis-aligned rectangle (None: no part)."""
+    low, high, path = 0.0, 1.0, end - start
+    for axis in range(2):
+        for bound, sign in ((centre[axis] - half[axis], -1), (centre[axis] + half[axis], 1)):
+            if abs(path[axis]) < 1e-12:
+                if sign * (start[axis] - bound) > 0:
+                    return None
+                continue
+            t = (bound - start[axis]) / path[axis]
+            if sign * path[axis] > 0:
+                high = min(high, t)
             else:
-                clear = bool(np.linalg.norm(xy - centre) >= clearance)
-            if clear and all(np.linalg.norm(xy - p) >= MIN_SEPARATION for p in placed):
-                break
-        else:
-            raise RuntimeError(f"no room on the table for {body} next to the object at {centre}")
-        placed.append(xy)
-        robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
+                low = max(low, t)
+    return (start + low * path, start + high * path) if low <= high else None
 
 
-def _placements(rng: np.random.Generator, count: int) -> list[np.ndarray]:
-    points: list[np.ndarray] = []
-    while len(points) < count:
-        candidate = rng.uniform(PLACEMENT_LOW, PLACEMENT_HIGH)
-        if all(np.linalg.norm(candidate - p) >= MIN_SEPARATION for p in points):
-            points.append(candidate)
-    return points
+def _under_wipe(dot: np.ndarray, start: np.ndarray, end: np.ndarray, rotation: np.ndarray) -> bool:
+    """Whether the eraser's footprint, moved in a straight line from ``start`` to ``end``, covered ``dot``."""
+    path = end - start
+    t = 0.0 if not path.any() else float(np.clip((dot - start) @ path / (path @ path), 0, 1))
+    local = rotation[:2, :2].T @ (dot - (start + t * path))  # the nearest footprint centre, in eraser axes
+    return bool(np.all(np.abs(local) < np.array(ERASER_HALF[:2]) + 0.003))
 
 
-def _xy_distance(robot: TabletopRobot, a: str, b: str) -> float:
-    return float(np.linalg.norm(robot.body_pose(a)[0][:2] - robot.body_pose(b)[0][:2]))
+def _close_to(points: tuple[np.ndarray, ...], targets: tuple[np.ndarray, ...], within: float) -> bool:
+    return all(np.linalg.norm(p - t) < within for p, t in zip(points, targets, strict=True))
 
 
-def _resting(robot: TabletopRobot, body: str) -> bool:
-    return robot.attached != body and robot.body_pose(body)[0][2] < REST_HEIGHT[KIND_OF[body]] + 0.03
+def _close_lid(env: TabletopEnv, lid: str) -> Iterator[Reach | Gripper]:
+    """Close the fingers into a paddle, come down behind the open lid and push it past upright."""
+    hinge, rotation = env.robot.body_pose(lid)
+    top_edge = hinge + rotation @ np.array([-2 * LID_HALF[0], 0, 0])
+    away = env.robot.heading(env.episode.target)  # from the lid's front to its hinge
+    behind = top_edge + 0.06 * away
+    yield Gripper(open=False)
+    yield Reach(lambda: np.array([*behind[:2], top_edge[2] + 0.06]))
+    yield Reach(lambda: np.array([*behind[:2], hinge[2] + 0.1]))
+    yield Reach(lambda: np.array([*(hinge - 0.12 * away)[:2], hinge[2] + 0.1]))
 
 
-class PointTask(Task):
-    name, max_steps = "point", 20
-
-    def _kinds(self, rng: np.random.Generator) -> tuple[str, ...]:
-        target = str(rng.choice(["cup", "dice"]))
-        return (target, "cup", "dice")
-
-    def instruction(self, episode: Episode) -> str:
-        return f"point at the {episode.describe(episode.target)}"
-
-    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        tip = robot.tcp_pose()[0]
-        position = robot.body_pose(episode.target)[0]
-        top = position[2] + REST_HEIGHT[KIND_OF[episode.target]]
-        return bool(np.linalg.norm(tip[:2] - position[:2]) < 0.05 and top - 0.01 < tip[2] < top + 0.1)
+def _pull_back_and_let_go(env: TabletopEnv, car: str) -> Iterator[Reach | Gripper]:
+    yield from grasp(env, car)
+    yield Reach(lambda: env.robot.tcp_pose()[0] - 0.08 * env.robot.heading(car))
+    yield Gripper(open=True)
+    yield lift(env)
 
 
-class PickTask(Task):
-    name, max_steps = "pick", 25
-
-    def _kinds(self, rng: np.random.Generator) -> tuple[str, ...]:
-        return (str(rng.choice(["cup", "dice"])), "dice", "cup")
-
-    def instruction(self, episode: Episode) -> str:
-        return f"pick the {episode.describe(episode.target)}"
-
-    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        height = robot.body_pose(episode.target)[0][2] - REST_HEIGHT[KIND_OF[episode.target]]
-        return robot.attached == episode.target and height > 0.05
+def _press_to_open(env: TabletopEnv, lid: str) -> Iterator[Reach | Gripper]:
+    """Press the lid's front half down with the closed fingers, then lift the arm clear."""
+    hinge, rotation = env.robot.body_pose(lid)
+    front = hinge + rotation @ np.array([-1.4 * BIN_LID_HALF[0], 0, 2 * BIN_LID_HALF[2]])
+    yield Gripper(open=False)
+    yield Reach(lambda: np.array([*front[:2], front[2] + 0.06]))
+    yield Reach(lambda: front - np.array([0, 0, 0.005]))  # the lid gives 6 mm there
+    yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], front[2] + 0.15]))
 
 
-class PlaceTask(Task):
-    """Starts with the object already in the closed gripper, as in the paper."""
-
-    name, max_steps, objects = "place", 25, ("dice", "plate", "cup")
-    needed = 2
-
-    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        episode = super().setup(robot, rng, distractors)
-        _hold(robot, episode.target, -0.02)
-        return episode
-
-    def instruction(self, episode: Episode) -> str:
-        return f"place the {episode.describe(episode.target)} on the {episode.describe(episode.reference)}"
-
-    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        return _resting_on(robot, episode.target, episode.reference)
+def _stamp_spot(env: TabletopEnv) -> np.ndarray:
+    """Where the stamp task asks for a print: on the plate, at the midpoint, or 7 cm beside the object
+    on the side farthest from the other objects."""
+    progress, reference = env.episode.progress, body_position(env, env.episode.reference)[:2]
+    if progress["mode"] == "on":
+        return reference
+    if progress["mode"] == "between":
+        return (reference + body_position(env, progress["other"])[:2]) / 2
+    others = [body_position(env, b)[:2] for b in env.episode.colors if b not in (env.episode.reference, "stamp")]
+    sides = [reference + 0.07 * np.array(d) for d in ((1, 0), (-1, 0), (0, 1), (0, -1))]
+    return max(sides, key=lambda spot: min((np.linalg.norm(spot - o) for o in others), default=1.0))
 
 
-def _resting_on(robot: TabletopRobot, body: str, plate: str) -> bool:
-    height = robot.body_pose(body)[0][2] - robot.body_pose(plate)[0][2]
-    on_top = height < REST_HEIGHT[KIND_OF[body]] + 2 * PLATE_HALF_HEIGHT + 0.02
-    return robot.attached != body and _xy_distance(robot, body, plate) < PLATE_RADIUS and on_top
+def _stamp(env: TabletopEnv) -> Iterator[Reach | Gripper]:
+    """Pick the stamp up, bring it over the spot, press its face onto the surface there, lift."""
+    yield from pick_up(env, "stamp")
+    yield Reach(lambda: np.array([*_stamp_spot(env), SAFE_HEIGHT]))
+
+    def pressed() -> np.ndarray:
+        spot = _stamp_spot(env)
+        surface = env.task.surface_height(env.robot, env.episode, spot)
+        return np.array([*spot, surface + tcp_above_bottom(env, "stamp") - 0.002])
+
+    yield Reach(pressed)
+    yield lift(env)
 
 
-class PushTask(Task):
-    name, max_steps, objects = "push", 60, ("dice", "dice", "cup")
-    needed = 2
-
-    def instruction(self, episode: Episode) -> str:
-        return f"push the {episode.describe(episode.target)} to the {episode.describe(episode.reference)}"
-
-    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        return _resting(robot, episode.target) and _xy_distance(robot, episode.target, episode.reference) < 0.07
+PITCH_DIM = 4
+"""Index of the arm's pitch in the 8D action; positive tilts the tool down (forward goes down)."""
 
 
-class MoveTask(Task):
-    """Pick the object up, carry it and put it down near the reference."""
+def _pour(env: TabletopEnv) -> Iterator[Reach | Turn]:
+    """Bring the held scoop where tilting it down 90 degrees puts its open end 6 cm over the bowl, tilt."""
+    tilt = Rotation.from_euler("y", 90, degrees=True)
 
-    name, max_steps, objects = "move", 40, ("cup", "plate", "dice")
-    needed = 2
+    def before_tilting() -> np.ndarray:
+        position, rotation = env.robot.body_pose("scoop")
+        lip = position + rotation @ (np.array(SCOOP_TRAY_CENTRE) + np.array([SCOOP_TRAY_HALF[0], 0, 0.0]))
+        after = tilt.apply(lip - env.robot.tcp_pose()[0])
+        rim = top_of(env, "bowl")
+        return np.array([*(body_position(env, "bowl")[:2] - after[:2]), rim + 0.06 - after[2]])
 
-    def instruction(self, episode: Episode) -> str:
-        return f"move the {episode.describe(episode.target)} near the {episode.describe(episode.reference)}"
-
-    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        near = _xy_distance(robot, episode.target, episode.reference) < PLATE_RADIUS + 0.05
-        return episode.lifted and _resting(robot, episode.target) and near
-
-
-class KnockOverTask(Task):
-    name, max_steps, objects = "knock_over", 25, ("cup", "dice", "dice")
-
-    def instruction(self, episode: Episode) -> str:
-        return f"knock over the {episode.describe(episode.target)}"
-
-    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        axis = robot.body_pose(episode.target)[1][:, 2]
-        return bool(np.degrees(np.arccos(np.clip(abs(axis[2]), 0, 1))) > 60)
+    yield Reach(before_tilting)
+    yield Turn(lambda: np.pi / 2 - _pitch(env), dim=PITCH_DIM)
 
 
-UPSIDE_DOWN_WXYZ = np.array([0.0, 1.0, 0.0, 0.0])
-"""A half turn about x: a cup with its opening down."""
+def _pitch(env: TabletopEnv) -> float:
+    """The tool's tilt from pointing down (positive: tilted down, forward going down)."""
+    approach = env.robot.tcp_pose()[1][:, 2]  # (0, 0, -1) at home; tilted down by t: (-sin t, 0, -cos t)
+    return float(np.arctan2(-approach[0], -approach[2]))
 
 
-def _cup_standing(robot: TabletopRobot, cup: str, upside_down: bool) -> bool:
-    """The plastic cup stands on the table, let go, within 25 degrees of upright (or of upside down)."""
-    position, rotation = robot.body_pose(cup)
-    level = rotation[2, 2] < -0.9 if upside_down else rotation[2, 2] > 0.9
-    return bool(level and position[2] < COVER_CUP_HALF_HEIGHT + 0.01 and robot.attached != cup)
+def _open_door(env: TabletopEnv) -> Iterator[Reach | Gripper | Turn]:
+    """Tilt the arm up to face the door, come to the handle from the front, grasp it and pull it to
+    where the handle is with the door 55 degrees open."""
+    task = env.task
+    yield Gripper(open=True)
+    yield Turn(lambda: -np.pi / 2 - _pitch(env), dim=PITCH_DIM)
+    yield Reach(lambda: task.handle(env.robot) - np.array([0.08, 0, 0]))
+    yield Reach(lambda: task.handle(env.robot))
+    yield Gripper(open=False)
+    yield Reach(lambda: task.handle(env.robot, door_angle=np.radians(55)))
 
 
-class CupTask(Task):
-    """Base of the tasks on the plastic cup (the target): it stands upright or upside down, one time
-    in two (``progress["upside_down"]``)."""
-
-    def prepare(
-        self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
-    ) -> None:
-        upside_down = bool(rng.random() < 0.5)
-        position = np.array([*placed[episode.target], COVER_CUP_HALF_HEIGHT + 0.001])
-        robot.set_body_pose(episode.target, position, UPSIDE_DOWN_WXYZ if upside_down else None)
-        episode.progress["upside_down"] = upside_down
-
-
-class FlipTask(CupTask):
-    """Turn the plastic cup over and lay it down (Appendix H's Flip). It starts upright or upside
-    down at random, so the policy has to see which way up it stands. The sim flips no plates: a
-    plain disc looks the same either way up."""
-
-    name, max_steps, objects = "flip", 40, ("plastic cup", "dice")
-
-    def instruction(self, episode: Episode) -> str:
-        return f"flip the {episode.describe(episode.target)}"
-
-    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        return _cup_standing(robot, episode.target, upside_down=not episode.progress["upside_down"])
+def _draw_line(env: TabletopEnv) -> Iterator[Reach | Gripper]:
+    """Bring the held marker over the line's start, put its tip on the board, move to the end, lift."""
+    progress, board = env.episode.progress, body_position(env, "whiteboard")[:2]
+    if progress["mode"] in ("vertically", "horizontally"):
+        half = np.array([0.05, 0.0] if progress["mode"] == "vertically" else [0.0, 0.06])
+        start, end = board - half, board + half
+    else:
+        (start, _), (end, _) = progress["shapes"].values()
+    tip_offset = env.task.TIP_BELOW_TCP  # the tool points down: the tip is this far below the tcp
+    yield Reach(lambda: np.array([*start, SAFE_HEIGHT + 0.05]))
+    yield Reach(lambda: np.array([*start, env.task.board_top(env.robot) + tip_offset - 0.002]))
+    yield Reach(lambda: np.array([*end, env.robot.tcp_pose()[0][2]]))
+    yield lift(env)
 
 
-class SlideTask(Task):
-    """Grasp the object and slide it along the table to the reference: carrying it over does not count."""
+def _erase(env: TabletopEnv) -> Iterator[Reach | Gripper]:
+    """Pick the eraser up, put it on the board at one end of the doodle and wipe along it to the other."""
+    yield from pick_up(env, "eraser")
+    progress = env.episode.progress
 
-    name, max_steps, objects = "slide", 40, ("dice", "cup", "dice")
-    needed = 2
-    MAX_LIFT = 0.02
+    def remaining() -> np.ndarray:
+        return progress["dots"][~progress["erased"]] if not progress["erased"].all() else progress["dots"]
 
-    def instruction(self, episode: Episode) -> str:
-        return f"slide the {episode.describe(episode.target)} to the {episode.describe(episode.reference)}"
+    def end_of_doodle(first: bool) -> np.ndarray:
+        dots = remaining()
+        y = dots[:, 1].min() - 0.02 if first else dots[:, 1].max() + 0.02
+        return np.array([(dots[:, 0].min() + dots[:, 0].max()) / 2, y])
 
-    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        slid = episode.grasped and episode.peak_lift < self.MAX_LIFT
-        near = _xy_distance(robot, episode.target, episode.reference) < 0.08
-        return slid and near and _resting(robot, episode.target)
+    def on_board(xy: np.ndarray) -> np.ndarray:
+        return np.array([*xy, top_of(env, "whiteboard") + tcp_above_bottom(env, "eraser") - 0.002])
 
-
-class PullTask(Task):
-    """A tissue stands in the slot of a tissue box (turned at random); turn the gripper so the
-    fingers close across it, grasp it and pull it out upwards."""
-
-    name, max_steps = "pull", 30
-    objects = ()
-    OUT_BY = 0.01
-
-    def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        extra, colors = _fixtures_and_distractors(robot, rng, ("tissue", "tissue_box"), ("tissue_box",), distractors)
-        box_xy, *others = _placements(rng, 1 + len(extra))
-        yaw = float(rng.uniform(0, np.pi))
-        robot.set_body_pose("tissue_box", np.array([*box_xy, TISSUE_BOX_HALF[2] + 0.001]))
-        robot.set_body_pose("tissue", np.array([*box_xy, 2 * WALL + TISSUE_HALF[2] + 0.001]))  # on the floor
-        for body in ("tissue_box", "tissue"):
-            robot.turn_body(body, yaw)
-        for body, xy in zip(extra, others, strict=True):
-            robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
-        episode = Episode(instruction=self.instruction(None), target="tissue", reference="tissue_box")
-        episode.colors = {**colors, "tissue": "white"}
-        return episode
-
-    def instruction(self, episode: Episode | None) -> str:
-        return "pull out the tissue"
-
-    def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        bottom = robot.body_pose("tissue")[0][2] - TISSUE_HALF[2]
-        return bool(bottom > robot.body_pose("tissue_box")[0][2] + TISSUE_BOX_HALF[2] + self.OUT_BY)
+    yield Reach(lambda: np.array([*end_of_doodle(first=True), SAFE_HEIGHT]))
+    yield Reach(lambda: on_board(end_of_doodle(first=True)))
+    yield Reach(lambda: on_board(end_of_doodle(first=False)))
+    yield lift(env)
 
 
 class CloseLaptopTask(Task):
@@ -424,6 +251,9 @@ class CloseLaptopTask(Task):
 
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
         return robot.joint_position("laptop_lid") < self.CLOSED_RAD
+
+    def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
+        yield from _close_lid(env, "laptop_lid")
 
 
 class PlayCarTask(Task):
@@ -471,6 +301,10 @@ class PlayCarTask(Task):
         driven = robot.body_pose(episode.target)[0] - episode.progress["released_at"]
         return bool(np.linalg.norm(driven[:2]) > self.DRIVEN)
 
+    def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
+        target = env.episode.target
+        yield from _pull_back_and_let_go(env, target)
+
 
 class OpenTrashcanTask(Task):
     """Novel: a press-to-open trash can. Press the lid down, lift the arm, and it springs open.
@@ -507,6 +341,9 @@ class OpenTrashcanTask(Task):
 
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
         return robot.joint_position("trash_bin_lid") > self.OPENED_RAD
+
+    def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
+        yield from _press_to_open(env, "trash_bin_lid")
 
 
 class StampTask(Task):
@@ -576,13 +413,8 @@ class StampTask(Task):
                     return True
         return False
 
-
-def _hold(robot: TabletopRobot, body: str, below_tcp: float) -> None:
-    """Start the episode with ``body`` in the closed gripper, its centre ``below_tcp`` along the tool axis."""
-    position, rotation = robot.tcp_pose()
-    robot.set_body_pose(body, position + rotation @ np.array([0, 0, below_tcp]))
-    robot.data.qpos[robot.finger_qpos] = FINGER_OPEN / 2
-    robot.set_gripper(False, [body])
+    def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
+        yield from _stamp(env)
 
 
 class DrawLineTask(Task):
@@ -685,24 +517,8 @@ class DrawLineTask(Task):
             mode == "between" and _close_to(ends, (b, a), self.ENDPOINT_M)
         )
 
-
-def _clip_to_rectangle(
-    start: np.ndarray, end: np.ndarray, centre: np.ndarray, half: np.ndarray
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """The part of the segment ``start``-``end`` inside the axis-aligned rectangle (None: no part)."""
-    low, high, path = 0.0, 1.0, end - start
-    for axis in range(2):
-        for bound, sign in ((centre[axis] - half[axis], -1), (centre[axis] + half[axis], 1)):
-            if abs(path[axis]) < 1e-12:
-                if sign * (start[axis] - bound) > 0:
-                    return None
-                continue
-            t = (bound - start[axis]) / path[axis]
-            if sign * path[axis] > 0:
-                high = min(high, t)
-            else:
-                low = max(low, t)
-    return (start + low * path, start + high * path) if low <= high else None
+    def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
+        yield from _draw_line(env)
 
 
 class EraseWhiteboardTask(Task):
@@ -755,13 +571,8 @@ class EraseWhiteboardTask(Task):
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
         return bool(episode.progress["erased"].all())
 
-
-def _under_wipe(dot: np.ndarray, start: np.ndarray, end: np.ndarray, rotation: np.ndarray) -> bool:
-    """Whether the eraser's footprint, moved in a straight line from ``start`` to ``end``, covered ``dot``."""
-    path = end - start
-    t = 0.0 if not path.any() else float(np.clip((dot - start) @ path / (path @ path), 0, 1))
-    local = rotation[:2, :2].T @ (dot - (start + t * path))  # the nearest footprint centre, in eraser axes
-    return bool(np.all(np.abs(local) < np.array(ERASER_HALF[:2]) + 0.003))
+    def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
+        yield from _erase(env)
 
 
 class PourTask(Task):
@@ -816,6 +627,9 @@ class PourTask(Task):
             inside += np.linalg.norm(pellet[:2] - bowl[:2]) < BOWL_RADIUS and pellet[2] < bowl[2] + BOWL_HALF_HEIGHT
         return bool(episode.progress["poured"] and inside >= self.IN_BOWL)
 
+    def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
+        yield from _pour(env)
+
 
 class OpenCabinetTask(Task):
     """Novel: a cabinet stands somewhere on the table with its door towards the robot; tilt the arm
@@ -855,9 +669,8 @@ class OpenCabinetTask(Task):
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
         return robot.joint_position("cabinet_door") > self.OPEN_RAD
 
-
-def _close_to(points: tuple[np.ndarray, ...], targets: tuple[np.ndarray, ...], within: float) -> bool:
-    return all(np.linalg.norm(p - t) < within for p, t in zip(points, targets, strict=True))
+    def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
+        yield from _open_door(env)
 
 
 class HideTask(CupTask):
@@ -875,38 +688,10 @@ class HideTask(CupTask):
         around = np.linalg.norm(cup[:2] - toy[:2]) < COVER_CUP_RADIUS - COVER_CUP_WALL
         return bool(around and _cup_standing(robot, episode.target, upside_down=True))
 
-
-TASKS: dict[str, Task] = {
-    task.name: task
-    for task in (
-        PointTask(), PickTask(), PlaceTask(), PushTask(), MoveTask(), KnockOverTask(), FlipTask(), SlideTask(),
-        PullTask(), CloseLaptopTask(), PlayCarTask(), OpenTrashcanTask(), StampTask(), HideTask(),
-        DrawLineTask(), EraseWhiteboardTask(), PourTask(), OpenCabinetTask(),
-    )
-}  # fmt: skip
-"""Task name (``--env.task``) -> task."""
-TASK_SETS: dict[str, tuple[str, ...]] = {
-    "common": ("point", "pick", "place", "push", "move", "knock_over", "flip", "slide", "pull"),
-    "novel": (
-        "draw_line",
-        "pour",
-        "open_cabinet",
-        "play_car",
-        "close_laptop",
-        "erase_whiteboard",
-        "open_trashcan",
-        "stamp",
-        "hide",
-    ),
-}
-"""The paper's task sets by name (Fig. 4, in Appendix H's order)."""
-
-
-def expand_task_sets(names: list[str]) -> list[str]:
-    """Task names with every set name (``common``) replaced by its tasks, in order, without repeats."""
-    expanded: list[str] = []
-    for name in names:
-        for task in TASK_SETS.get(name, (name,)):
-            if task not in expanded:
-                expanded.append(task)
-    return expanded
+    def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
+        target, reference = env.episode.target, env.episode.reference
+        if env.episode.progress["upside_down"]:
+            yield from pick_up(env, target)
+        else:
+            yield from grasp_and_turn_over(env, target)
+        yield from put_down_on(env, reference, target, on_top=False)
