@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -100,8 +101,8 @@ def test_llm_guidance_steers_the_rollout_and_survives_bad_replies(checkpoint, ca
     result = run(config)["None"]
     assert result["guidance_failures"] == result["episodes"][0]["steps"] > 0
     chat_server.raw_body, chat_server.delay_s = None, 1.5
-    start = time.monotonic()
-    result = run(config)["None"]
+    start = time.monotonic()  # every step now waits out the 1 s timeout: a 4-step episode will do
+    result = run(replace(config, env=ClipRTTabletopEnv(task="point", distractors=0, episode_length=4)))["None"]
     steps = result["episodes"][0]["steps"]
     assert result["guidance_failures"] == steps and time.monotonic() - start < steps * 1.5 + 30
     assert "CLIP-RT's own scores used" in caplog.text and "sk-test-secret" not in caplog.text
