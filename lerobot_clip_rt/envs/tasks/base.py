@@ -103,7 +103,7 @@ class Task:
         colors = dict(zip(bodies, rng.choice(list(COLORS), size=len(bodies), replace=False), strict=True))
         for body, color in colors.items():
             robot.set_color(body, COLORS[color])
-        placed = dict(zip(bodies, _placements(rng, len(bodies)), strict=True))
+        placed = dict(zip(bodies, placements(rng, len(bodies)), strict=True))
         for body, xy in placed.items():
             robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
         episode = Episode(instruction="", target=bodies[0], reference=bodies[1] if len(bodies) > 1 else None)
@@ -149,7 +149,7 @@ def _shuffled_pools(rng: np.random.Generator) -> dict[str, list[str]]:
     return pools
 
 
-def _fixtures_and_distractors(
+def fixtures_and_distractors(
     robot: TabletopRobot,
     rng: np.random.Generator,
     fixtures: tuple[str, ...],
@@ -170,7 +170,7 @@ def _fixtures_and_distractors(
     return extra, colors
 
 
-def _place_clear_of(
+def place_clear_of(
     robot: TabletopRobot,
     rng: np.random.Generator,
     bodies: list[str],
@@ -197,7 +197,7 @@ def _place_clear_of(
         robot.set_body_pose(body, np.array([*xy, REST_HEIGHT[KIND_OF[body]] + 0.001]))
 
 
-def _placements(rng: np.random.Generator, count: int) -> list[np.ndarray]:
+def placements(rng: np.random.Generator, count: int) -> list[np.ndarray]:
     points: list[np.ndarray] = []
     while len(points) < count:
         candidate = rng.uniform(PLACEMENT_LOW, PLACEMENT_HIGH)
@@ -206,7 +206,7 @@ def _placements(rng: np.random.Generator, count: int) -> list[np.ndarray]:
     return points
 
 
-def _hold(robot: TabletopRobot, body: str, below_tcp: float) -> None:
+def start_in_gripper(robot: TabletopRobot, body: str, below_tcp: float) -> None:
     """Start the episode with ``body`` in the closed gripper, its centre ``below_tcp`` along the tool axis."""
     position, rotation = robot.tcp_pose()
     robot.set_body_pose(body, position + rotation @ np.array([0, 0, below_tcp]))
@@ -218,7 +218,7 @@ UPSIDE_DOWN_WXYZ = np.array([0.0, 1.0, 0.0, 0.0])
 """A half turn about x: a cup with its opening down."""
 
 
-def _cup_standing(robot: TabletopRobot, cup: str, upside_down: bool) -> bool:
+def cup_standing(robot: TabletopRobot, cup: str, upside_down: bool) -> bool:
     """The plastic cup stands on the table, let go, within 25 degrees of upright (or of upside down)."""
     position, rotation = robot.body_pose(cup)
     level = rotation[2, 2] < -0.9 if upside_down else rotation[2, 2] > 0.9

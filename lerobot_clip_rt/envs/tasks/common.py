@@ -40,10 +40,10 @@ from lerobot_clip_rt.envs.tasks.base import (
     CupTask,
     Episode,
     Task,
-    _cup_standing,
-    _fixtures_and_distractors,
-    _hold,
-    _placements,
+    cup_standing,
+    fixtures_and_distractors,
+    placements,
+    start_in_gripper,
 )
 
 if TYPE_CHECKING:  # the tasks only call the robot and env they are given; no MuJoCo import for their names
@@ -188,7 +188,7 @@ class PlaceTask(Task):
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
         episode = super().setup(robot, rng, distractors)
-        _hold(robot, episode.target, -0.02)
+        start_in_gripper(robot, episode.target, -0.02)
         return episode
 
     def instruction(self, episode: Episode) -> str:
@@ -266,7 +266,7 @@ class FlipTask(CupTask):
         return f"flip the {episode.describe(episode.target)}"
 
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        return _cup_standing(robot, episode.target, upside_down=not episode.progress["upside_down"])
+        return cup_standing(robot, episode.target, upside_down=not episode.progress["upside_down"])
 
     def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
         target = env.episode.target
@@ -302,8 +302,8 @@ class PullTask(Task):
     OUT_BY = 0.01
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        extra, colors = _fixtures_and_distractors(robot, rng, ("tissue", "tissue_box"), ("tissue_box",), distractors)
-        box_xy, *others = _placements(rng, 1 + len(extra))
+        extra, colors = fixtures_and_distractors(robot, rng, ("tissue", "tissue_box"), ("tissue_box",), distractors)
+        box_xy, *others = placements(rng, 1 + len(extra))
         yaw = float(rng.uniform(0, np.pi))
         robot.set_body_pose("tissue_box", np.array([*box_xy, TISSUE_BOX_HALF[2] + 0.001]))
         robot.set_body_pose("tissue", np.array([*box_xy, 2 * WALL + TISSUE_HALF[2] + 0.001]))  # on the floor

@@ -54,10 +54,10 @@ from lerobot_clip_rt.envs.tasks.base import (
     CupTask,
     Episode,
     Task,
-    _cup_standing,
-    _fixtures_and_distractors,
-    _hold,
-    _place_clear_of,
+    cup_standing,
+    fixtures_and_distractors,
+    place_clear_of,
+    start_in_gripper,
 )
 
 if TYPE_CHECKING:  # the tasks only call the robot and env they are given; no MuJoCo import for their names
@@ -235,13 +235,13 @@ class CloseLaptopTask(Task):
     CLOSED_RAD = 0.17
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        extra, colors = _fixtures_and_distractors(robot, rng, ("laptop",), (), distractors)
+        extra, colors = fixtures_and_distractors(robot, rng, ("laptop",), (), distractors)
         robot.set_color("laptop", (0.3, 0.3, 0.32, 1))
         laptop = np.array([rng.uniform(0.45, 0.55), rng.uniform(-0.15, 0.15)])
         robot.set_body_pose("laptop", np.array([*laptop, LAPTOP_HALF[2] + 0.001]))
         robot.turn_body("laptop", float(np.pi + rng.uniform(-0.2, 0.2)))  # the hinge on the robot's side
         robot.set_joint_position("laptop_lid", LID_OPEN_RAD)
-        _place_clear_of(robot, rng, extra, laptop)
+        place_clear_of(robot, rng, extra, laptop)
         episode = Episode(instruction=self.instruction(None), target="laptop")
         episode.colors = {"laptop": "grey", **colors}
         return episode
@@ -319,12 +319,12 @@ class OpenTrashcanTask(Task):
     UNLATCH_RAD, OPEN_RAD, OPENED_RAD = -0.03, 1.3, 1.0
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        extra, colors = _fixtures_and_distractors(robot, rng, ("trash_bin",), ("trash_bin",), distractors)
+        extra, colors = fixtures_and_distractors(robot, rng, ("trash_bin",), ("trash_bin",), distractors)
         can = np.array([rng.uniform(0.38, 0.48), rng.uniform(-0.15, 0.15)])
         robot.set_body_pose("trash_bin", np.array([*can, BIN_HALF[2] + 0.001]))
         robot.set_joint_position("trash_bin_lid", 0.0)
         robot.set_joint_spring("trash_bin_lid", stiffness=20.0, rest=0.0)
-        _place_clear_of(robot, rng, extra, can)
+        place_clear_of(robot, rng, extra, can)
         episode = Episode(instruction=self.instruction(None), target="trash_bin")
         episode.colors = colors
         return episode
@@ -433,11 +433,11 @@ class DrawLineTask(Task):
     MIN_LENGTH_M, MAX_ANGLE_DEG, ENDPOINT_M = 0.08, 15.0, 0.03
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        extra, colors = _fixtures_and_distractors(robot, rng, ("whiteboard", "marker"), (), distractors)
+        extra, colors = fixtures_and_distractors(robot, rng, ("whiteboard", "marker"), (), distractors)
         board = np.array([rng.uniform(0.47, 0.53), rng.uniform(-0.06, 0.06)])
         robot.set_body_pose("whiteboard", np.array([*board, BOARD_HALF[2] + 0.001]))
-        _hold(robot, "marker", 0.02)
-        _place_clear_of(robot, rng, extra, board, clearance=np.array(BOARD_HALF[:2]))
+        start_in_gripper(robot, "marker", 0.02)
+        place_clear_of(robot, rng, extra, board, clearance=np.array(BOARD_HALF[:2]))
         mode = str(rng.choice(["vertically", "horizontally", "from", "between"]))
         shapes = {}
         if mode in ("from", "between"):
@@ -533,13 +533,13 @@ class EraseWhiteboardTask(Task):
     DOTS, CONTACT_M = 10, 0.005
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        extra, colors = _fixtures_and_distractors(robot, rng, ("whiteboard", "eraser"), ("eraser",), distractors)
+        extra, colors = fixtures_and_distractors(robot, rng, ("whiteboard", "eraser"), ("eraser",), distractors)
         board = np.array([rng.uniform(0.5, 0.55), rng.uniform(-0.06, 0.06)])
         robot.set_body_pose("whiteboard", np.array([*board, BOARD_HALF[2] + 0.001]))
         side = float(rng.choice([-1.0, 1.0]))  # the eraser lies left or right of the board
         eraser = np.array([rng.uniform(0.4, 0.5), board[1] + side * (BOARD_HALF[1] + 0.045)])
         robot.set_body_pose("eraser", np.array([*eraser, ERASER_HALF[2] + 0.001]))
-        _place_clear_of(robot, rng, extra, board, clearance=np.array(BOARD_HALF[:2]), taken=(eraser,))
+        place_clear_of(robot, rng, extra, board, clearance=np.array(BOARD_HALF[:2]), taken=(eraser,))
         # A spring-like doodle: a sine along y with a random amplitude, phase and place on the board.
         centre = board + rng.uniform([-0.04, -0.05], [0.04, 0.05])
         along = np.linspace(-0.05, 0.05, self.DOTS)
@@ -589,12 +589,12 @@ class PourTask(Task):
     POUR_TILT_DEG, IN_BOWL = 60.0, 4
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        extra, colors = _fixtures_and_distractors(robot, rng, ("scoop", "bowl"), ("bowl",), distractors)
+        extra, colors = fixtures_and_distractors(robot, rng, ("scoop", "bowl"), ("bowl",), distractors)
         robot.set_color("bowl", (0.75, 0.75, 0.78, 1))
         bowl = np.array([rng.uniform(0.4, 0.52), rng.uniform(-0.18, 0.18)])  # tilted 90 degrees, the arm reaches 60 cm
         robot.set_body_pose("bowl", np.array([*bowl, BOWL_HALF_HEIGHT + 0.001]))
-        _hold(robot, "scoop", 0.02)
-        _place_clear_of(robot, rng, extra, bowl, clearance=0.15)
+        start_in_gripper(robot, "scoop", 0.02)
+        place_clear_of(robot, rng, extra, bowl, clearance=0.15)
         robot.set_food_visible(True)
         episode = Episode(instruction=self.instruction(None), target="scoop", reference="bowl")
         episode.colors = {**colors, "bowl": "silver", "scoop": "blue"}
@@ -645,13 +645,13 @@ class OpenCabinetTask(Task):
     OPEN_RAD = np.radians(40)
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
-        extra, colors = _fixtures_and_distractors(robot, rng, ("cabinet",), (), distractors)
+        extra, colors = fixtures_and_distractors(robot, rng, ("cabinet",), (), distractors)
         cabinet = np.array([rng.uniform(0.58, 0.64), rng.uniform(-0.1, 0.12)])
         robot.set_body_pose("cabinet", np.array([*cabinet, CABINET_HALF[2] + 0.001]))
         robot.turn_body("cabinet", float(rng.uniform(-0.25, 0.25)))
         robot.set_joint_position("cabinet_door", 0.0)
         # Clear of the cabinet and of the space in front of it, where the arm reaches for the handle.
-        _place_clear_of(robot, rng, extra, cabinet - np.array([0.12, 0]), clearance=np.array([0.2, 0.13]))
+        place_clear_of(robot, rng, extra, cabinet - np.array([0.12, 0]), clearance=np.array([0.2, 0.13]))
         episode = Episode(instruction=self.instruction(None), target="cabinet")
         episode.colors = {"cabinet": "brown", **colors}
         return episode
@@ -686,7 +686,7 @@ class HideTask(CupTask):
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
         cup, toy = robot.body_pose(episode.target)[0], robot.body_pose(episode.reference)[0]
         around = np.linalg.norm(cup[:2] - toy[:2]) < COVER_CUP_RADIUS - COVER_CUP_WALL
-        return bool(around and _cup_standing(robot, episode.target, upside_down=True))
+        return bool(around and cup_standing(robot, episode.target, upside_down=True))
 
     def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
         target, reference = env.episode.target, env.episode.reference
