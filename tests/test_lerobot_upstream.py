@@ -68,6 +68,7 @@ def upstream_tests(tmp_path_factory) -> Path:
     return folder
 
 
+@pytest.mark.slow  # LeRobot's record, replay and rollout commands, end to end
 @pytest.mark.parametrize("robot", ["clip_rt_tabletop", "clip_rt_arm"])
 def test_lerobots_robot_command_tests_pass_on_the_plugins_robots(upstream_tests, robot, tmp_path):
     said = tmp_path / "said.txt"

@@ -197,6 +197,7 @@ def test_a_rerun_reports_existing_trajectories_and_redoes_nothing(collected):
     assert counts["frames"] == 0
 
 
+@pytest.mark.slow  # worker processes collect and augment again, end to end
 def test_parallel_collection_and_sta_record_what_a_serial_run_does(collected, tmp_path):
     """The ``collected`` fixture ran serially; the same configs on two processes give the same episodes."""
     collect(TeleopConfig(tasks=["point", "pick"], episodes=2, operator="scripted", output=tmp_path / "teleop",
