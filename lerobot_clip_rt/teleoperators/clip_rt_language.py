@@ -16,6 +16,7 @@ import select
 import stat
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import IO, Any
 
@@ -45,6 +46,8 @@ class ClipRTLanguage(Teleoperator):
         self._stream: IO[str] | None = None
         self._transcript: IO[str] | None = None
         self._closed_reported = False
+        self._last_line_at = 0.0
+        self._quiet_reported = False
         self._stop = threading.Event()
         self._reader: threading.Thread | None = None
 
@@ -72,6 +75,7 @@ class ClipRTLanguage(Teleoperator):
             self.config.transcript.parent.mkdir(parents=True, exist_ok=True)
             self._transcript = self.config.transcript.open("a", encoding="utf-8")
         self._stop.clear()
+        self._last_line_at, self._quiet_reported = time.monotonic(), False
         self._reader = threading.Thread(target=self._read, args=(self._stream.fileno(),), daemon=True)
         self._reader.start()
         where = "standard input" if self.config.input == STDIN else self.config.input
@@ -92,7 +96,9 @@ class ClipRTLanguage(Teleoperator):
             try:
                 line = self._lines.get_nowait()
             except queue.Empty:
+                self._warn_if_quiet()
                 return _action(HOLD)
+            self._last_line_at, self._quiet_reported = time.monotonic(), False
             if line is None:
                 if not self._closed_reported:
                     logger.info("%s: the input has ended; the robot holds from now on", self.name)
@@ -119,6 +125,16 @@ class ClipRTLanguage(Teleoperator):
                 self._transcript.write(json.dumps({"text": text, "action": translation.action.tolist()}) + "\n")
                 self._transcript.flush()
             return _action(translation.action)
+
+    def _warn_if_quiet(self) -> None:
+        """Once per quiet stretch: nobody has typed for ``quiet_warning_s`` while the input is open."""
+        quiet_s = time.monotonic() - self._last_line_at
+        if self._closed_reported or self._quiet_reported or not 0 < self.config.quiet_warning_s <= quiet_s:
+            return
+        self._quiet_reported = True
+        where = "standard input" if self.config.input == STDIN else self.config.input
+        logger.warning("%s: nothing typed into %s for %.0f s: the robot holds still, and a recording keeps "
+                       "saving still frames", self.name, where, quiet_s)  # fmt: skip
 
     def send_feedback(self, feedback: dict[str, Any]) -> None:
         """A keyboard cannot be moved; feedback is ignored."""

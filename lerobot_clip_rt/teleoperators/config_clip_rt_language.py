@@ -30,7 +30,12 @@ class ClipRTLanguageConfig(TeleoperatorConfig):
     # offline (the grammar, no network) or llm (an OpenAI-compatible endpoint, --teleop.llm.*).
     translator: str = "offline"
     llm: LLMConfig = field(default_factory=LLMConfig)
+    # Warn after this many seconds without a typed line: the robot holds, and lerobot-record keeps
+    # saving still frames (an episode recorded with nobody typing is all HOLD). 0: never.
+    quiet_warning_s: float = 30.0
 
     def __post_init__(self) -> None:
         if self.translator not in TRANSLATORS:
             raise ConfigError(f"--teleop.translator must be one of {', '.join(TRANSLATORS)}, not '{self.translator}'")
+        if self.quiet_warning_s < 0:
+            raise ConfigError(f"--teleop.quiet_warning_s must be >= 0, not {self.quiet_warning_s}")

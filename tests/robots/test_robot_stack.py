@@ -109,10 +109,15 @@ def test_the_sim_robot_starts_a_new_scene_when_one_ends(tmp_path):
 def test_typed_lines_become_actions_and_silence_holds(tmp_path, caplog):
     caplog.set_level(logging.INFO, logger="lerobot_clip_rt")
     commands = tmp_path / "say"
-    teleop = make_teleoperator_from_config(ClipRTLanguageConfig(input=str(commands), calibration_dir=tmp_path))
+    config = ClipRTLanguageConfig(input=str(commands), calibration_dir=tmp_path, quiet_warning_s=0.3)
+    teleop = make_teleoperator_from_config(config)
     teleop.connect()
     try:
         assert teleop.get_action() == _action(HOLD)
+        assert "nothing typed" not in caplog.text
+        time.sleep(0.4)
+        teleop.get_action(), teleop.get_action()
+        assert caplog.text.count("nothing typed into") == 1, "one warning per quiet stretch"
         with open(commands, "w") as pipe:  # another terminal's `cat > say`
             pipe.write("move left a lot\nfly to the moon\n\nclose the gripper\n")
         deadline = time.monotonic() + 10
