@@ -14,7 +14,7 @@ from lerobot.robots import RobotConfig
 from lerobot.teleoperators import TeleoperatorConfig
 
 from lerobot_clip_rt.collaboration import RolloutConfig
-from lerobot_clip_rt.converters import CONVERTERS
+from lerobot_clip_rt.converters import load_converter
 from lerobot_clip_rt.data.augmentation import AugmentConfig
 from lerobot_clip_rt.data.libero_expert import LiberoDemosConfig
 from lerobot_clip_rt.data.teleop import TeleopConfig
@@ -61,9 +61,7 @@ def test_every_readme_line_is_a_whole_command_and_every_console_script_has_one()
                          ids=lambda argv: " ".join(argv)[:60])  # fmt: skip
 def test_the_project_commands_options_parse(argv):
     if argv[0] == "clip-rt-convert":
-        _, config_name, _ = CONVERTERS[argv[1]]
-        module = __import__(f"lerobot_clip_rt.converters.{CONVERTERS[argv[1]][0]}", fromlist=[config_name])
-        config_class, options = getattr(module, config_name), argv[2:]
+        config_class, options = load_converter(argv[1])[1], argv[2:]
     else:
         config_class, options = CONFIGS[argv[0]], argv[1:]
     parse_config(config_class, args=options)

@@ -2,10 +2,9 @@
 
 It follows the task's plan (``Task.plan``: a few sub-goals such as a point to reach or a gripper
 command, computed from the sim state) and each step says one natural-language supervision towards
-the current sub-goal,
-drawn from the vocabulary's phrasings (exact, vague, synonyms). Now and then it misjudges the
-distance by one granularity and corrects itself on a later step, like a person would. It says
-``done`` when the task succeeds.
+the current sub-goal, drawn from the vocabulary's phrasings (exact, vague, synonyms). Now and then
+it misjudges the distance by one granularity and corrects itself on a later step, like a person
+would. It says ``done`` when the task succeeds.
 """
 
 from __future__ import annotations

@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import logging
 import sys
-from importlib import import_module
 
-from lerobot_clip_rt.converters import CONVERTERS
+from lerobot_clip_rt.converters import CONVERTERS, load_converter
 from lerobot_clip_rt.errors import parse_config
 
 USAGE = "usage: clip-rt-convert {" + ",".join(CONVERTERS) + "} [--help] [--option=value ...]"
@@ -38,10 +37,9 @@ def main(argv: list[str] | None = None) -> None:
         if argv:
             print(f"\nerror: unknown source '{argv[0]}'", file=sys.stderr)
         raise SystemExit(2)
-    module_name, config_name, _ = CONVERTERS[argv[0]]
-    module = import_module(f"lerobot_clip_rt.converters.{module_name}")
+    module, config_class = load_converter(argv[0])
     logging.basicConfig(level=logging.INFO)
-    config = parse_config(getattr(module, config_name), args=argv[1:])
+    config = parse_config(config_class, args=argv[1:])
     counts = module.convert(config)
     print(f"{argv[0]}: " + ", ".join(f"{k}={v}" for k, v in counts.items()) + f" -> {config.output}")
 

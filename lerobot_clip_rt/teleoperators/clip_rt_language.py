@@ -78,9 +78,8 @@ class ClipRTLanguage(Teleoperator):
         self._last_line_at, self._quiet_reported = time.monotonic(), False
         self._reader = threading.Thread(target=self._read, args=(self._stream.fileno(),), daemon=True)
         self._reader.start()
-        where = "standard input" if self.config.input == STDIN else self.config.input
         logger.info("%s: type motions such as 'move left a lot' into %s, one per line ('help' lists them)",
-                    self.name, where)  # fmt: skip
+                    self.name, self._input_name)  # fmt: skip
 
     def calibrate(self) -> None:
         """Nothing to calibrate: the device is a keyboard."""
@@ -132,9 +131,12 @@ class ClipRTLanguage(Teleoperator):
         if self._closed_reported or self._quiet_reported or not 0 < self.config.quiet_warning_s <= quiet_s:
             return
         self._quiet_reported = True
-        where = "standard input" if self.config.input == STDIN else self.config.input
         logger.warning("%s: nothing typed into %s for %.0f s: the robot holds still, and a recording keeps "
-                       "saving still frames", self.name, where, quiet_s)  # fmt: skip
+                       "saving still frames", self.name, self._input_name, quiet_s)  # fmt: skip
+
+    @property
+    def _input_name(self) -> str:
+        return "standard input" if self.config.input == STDIN else self.config.input
 
     def send_feedback(self, feedback: dict[str, Any]) -> None:
         """A keyboard cannot be moved; feedback is ignored."""
