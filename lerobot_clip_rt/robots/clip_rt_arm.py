@@ -22,8 +22,9 @@ from lerobot.robots.robot import Robot
 from scipy.spatial.transform import Rotation
 
 from lerobot_clip_rt.robots.arm_urdf import write_arm_urdf
+from lerobot_clip_rt.robots.clip_rt_tabletop import ClipRTTabletop
 from lerobot_clip_rt.robots.config_clip_rt_arm import ClipRTArmConfig
-from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES, STATE_NAMES
+from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES, NEW_SCENE, STATE_NAMES
 from lerobot_clip_rt.robots.delta_ticks import DeltaTicks
 from lerobot_clip_rt.robots.processor_clip_rt_arm import make_clip_rt_arm_pipeline
 from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, is_hold
@@ -121,8 +122,14 @@ class ClipRTArm(Robot):
         One waypoint per control tick (a tick begins with ``get_observation``), each a fraction of
         the delta from the primitive's start, and nothing but joint targets between ticks. A
         command that arrives while a primitive is under way, a HOLD, and a repeat of the last
-        command (``DeltaTicks``) are not executed.
+        command (``DeltaTicks``) are not executed. ``NEW_SCENE`` drops the primitive under way and
+        passes on to the sim arm.
         """
+        if action.get(NEW_SCENE):
+            self._waypoints = []
+            if isinstance(self.arm, ClipRTTabletop):  # a real table is reset by hand
+                self.arm.send_action({NEW_SCENE: 1.0})
+            return {}
         if not self._tick_open:
             return {}
         delta = self._ticks.command(action, self)

@@ -21,6 +21,7 @@ from lerobot_clip_rt.robots.config_clip_rt_tabletop import (
     CAMERA,
     GRIPPER_CLOSED,
     JOINT_NAMES,
+    NEW_SCENE,
     STATE_NAMES,
     ClipRTTabletopConfig,
 )
@@ -132,9 +133,13 @@ class ClipRTTabletop(Robot):
         Only one delta per control tick is executed (``DeltaTicks``); a pose with the state's keys
         (lerobot-rollout returning to the start) is ignored as well, since the next scene starts at
         home. ``HOLD`` (what the language teleoperator sends while nobody speaks) takes no sim step,
-        so waiting for a person never uses up a scene's step budget.
+        so waiting for a person never uses up a scene's step budget. ``NEW_SCENE`` set ends the
+        scene unsolved; the next observation comes from a new one.
         """
         env = self._env()
+        if action.get(NEW_SCENE):
+            self._end_scene(solved=False)
+            return {}
         if self._joints:
             return self._send_joints(action)
         command = self._ticks.command(action, self)

@@ -24,6 +24,10 @@ ACTION_NAMES = ("x.vel", "y.vel", "z.vel", "roll.vel", "pitch.vel", "yaw.vel", "
 """The 8D end-effector delta of one step, in the lookup table's order and units (m, rad; gripper -1
 keep, 0 close, 1 open). A delta per step is a velocity in LeRobot's terms, and lerobot-rollout only
 routes action keys ending in ``.pos`` or ``.vel`` to the robot."""
+NEW_SCENE = "new_scene"
+"""Action key a teleoperator sets (to 1) to end the scene and start a new one: LeRobot's loops tell
+a robot nothing about episodes, so this is how a person at lerobot-record resets the sim's table.
+It is not an action feature, so it is never recorded."""
 
 
 @RobotConfig.register_subclass("clip_rt_tabletop")

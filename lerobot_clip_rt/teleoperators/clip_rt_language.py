@@ -24,12 +24,14 @@ from lerobot.teleoperators.teleoperator import Teleoperator
 
 from lerobot_clip_rt.data.episodes import DONE, HELP
 from lerobot_clip_rt.data.translate import TranslationError, make_translator
-from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES
+from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES, NEW_SCENE
 from lerobot_clip_rt.teleoperators.config_clip_rt_language import STDIN, ClipRTLanguageConfig
 from lerobot_clip_rt.vocabulary import HOLD, MotionVocabulary, supervision_for
 
 logger = logging.getLogger(__name__)
 
+NEW_SCENE_WORDS = "new scene"
+"""Typed alone, asks the sim robot for a new scene (between lerobot-record's episodes)."""
 POLL_S = 0.1
 """How often the reader thread checks for the end of the session while no line comes."""
 
@@ -108,12 +110,15 @@ class ClipRTLanguage(Teleoperator):
                 logger.info("%s: empty line, nothing to do ('help' lists the motions)", self.name)
                 continue
             if text.lower() == HELP:
-                logger.info("%s: say a motion in your own words, such as: %s", self.name,
-                            "; ".join(MotionVocabulary.default().texts))  # fmt: skip
+                logger.info("%s: say a motion in your own words, such as: %s ('%s' resets the sim's table)",
+                            self.name, "; ".join(MotionVocabulary.default().texts), NEW_SCENE_WORDS)  # fmt: skip
                 continue
             if text.lower() == DONE:
                 logger.info("%s: end the episode with LeRobot's key: right arrow, or 'n' in its terminal", self.name)
                 continue
+            if text.lower() == NEW_SCENE_WORDS:
+                logger.info("%s: a new scene is asked for", self.name)
+                return {**_action(HOLD), NEW_SCENE: 1.0}
             try:
                 translation = self.translator.translate(text)
             except TranslationError as err:

@@ -20,7 +20,7 @@ from lerobot.teleoperators import make_teleoperator_from_config
 from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.robots import ClipRTArmConfig, ClipRTTabletopConfig
-from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES, CAMERA, STATE_NAMES
+from lerobot_clip_rt.robots.config_clip_rt_tabletop import ACTION_NAMES, CAMERA, NEW_SCENE, STATE_NAMES
 from lerobot_clip_rt.supervision import SupervisionTable
 from lerobot_clip_rt.teleoperators import ClipRTLanguageConfig
 from lerobot_clip_rt.vocabulary import HOLD, MotionVocabulary
@@ -104,6 +104,29 @@ def test_the_sim_robot_starts_a_new_scene_when_one_ends(tmp_path):
         assert robot.get_observation()["y.pos"] == pytest.approx(first["y.pos"]), "a new scene starts at home"
     finally:
         robot.disconnect()
+
+
+def test_typing_new_scene_resets_the_sim_table_between_episodes(tmp_path, robot):
+    """lerobot-record's episodes tell the robot nothing: the person asks for the next scene."""
+    commands = tmp_path / "say"
+    commands.write_text("close the gripper\nnew scene\n")
+    teleop = make_teleoperator_from_config(ClipRTLanguageConfig(input=str(commands), calibration_dir=tmp_path))
+    teleop.connect()
+    try:
+        deadline = time.monotonic() + 10
+        while teleop._lines.qsize() < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        home = robot.get_observation()
+        robot.send_action(teleop.get_action())
+        assert robot.get_observation()["gripper.pos"] == 0.0
+        reset = teleop.get_action()
+        assert reset[NEW_SCENE] == 1.0 and {k: reset[k] for k in ACTION_NAMES} == _action(HOLD)
+        assert robot.send_action(reset) == {}
+        assert [result[1:] for result in robot.results] == [(False, 1)]
+        after = robot.get_observation()
+        assert after["gripper.pos"] == 1.0 and after["x.pos"] == pytest.approx(home["x.pos"]) and robot.env.steps == 0
+    finally:
+        teleop.disconnect()
 
 
 def test_typed_lines_become_actions_and_silence_holds(tmp_path, caplog):
@@ -369,6 +392,10 @@ def test_a_joint_arm_runs_one_waypoint_per_tick_and_completes_each_primitive(tmp
         assert ticks == 5
         assert abs(end["y.pos"] - start["y.pos"] - 0.05) < 4e-3
         assert abs(end["z.pos"] - start["z.pos"]) < 4e-3
+        arm.send_action(left)
+        arm.send_action({**_action(HOLD), NEW_SCENE: 1.0})
+        assert not arm.is_moving, "a new scene drops the primitive under way"
+        assert arm.get_observation()["y.pos"] == pytest.approx(start["y.pos"], abs=1e-3), "and starts at home"
     finally:
         arm.disconnect()
 
