@@ -62,6 +62,12 @@ def relative_step(config: VocabularyConvertConfig, names: list[str]) -> Relative
                                         action_names=names)  # fmt: skip
 
 
+def _relative(step: RelativeActionsProcessorStep, actions: np.ndarray, state: np.ndarray) -> np.ndarray:
+    observation = {OBS_STATE: torch.from_numpy(state)}
+    transition = step({TransitionKey.OBSERVATION: observation, TransitionKey.ACTION: torch.from_numpy(actions)})
+    return transition[TransitionKey.ACTION].numpy()
+
+
 def describe(action: np.ndarray, names: list[str], relative: list[bool], decimals: int) -> str:
     """``name +offset`` for a relative dimension, ``name value`` for an absolute one (no "-0.0")."""
     values = [round(float(value), decimals) + 0.0 for value in action]
@@ -86,11 +92,12 @@ def convert(config: VocabularyConvertConfig) -> dict[str, float | int]:
     columns = read_columns(config.dataset, [ACTION, OBS_STATE] if needs_state else [ACTION])
     actions = columns[ACTION]
     step = relative_step(config, names)
-    relative = step._build_mask(dim) if needs_state else [False] * dim
+    relative = [False] * dim
     if needs_state:
-        observation = {OBS_STATE: torch.from_numpy(columns[OBS_STATE])}
-        transition = step({TransitionKey.OBSERVATION: observation, TransitionKey.ACTION: torch.from_numpy(actions)})
-        actions = transition[TransitionKey.ACTION].numpy()
+        actions = _relative(step, actions, columns[OBS_STATE])
+        # the dimensions LeRobot's step made relative: those that a state of ones moves from zero
+        ones = np.ones((1, columns[OBS_STATE].shape[1]), np.float32)
+        relative = (_relative(step, np.zeros((1, dim), np.float32), ones)[0] != 0).tolist()
     discretized = discretize(actions, fit_discretizer(actions, config.k, config.seed)).astype(np.float32)
     distinct = np.unique(discretized, axis=0)
     texts = distinct_texts(distinct, lambda action, decimals: describe(action, names, relative, decimals))

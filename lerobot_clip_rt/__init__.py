@@ -6,7 +6,12 @@ only part of the package (the converters, the translators) start without importi
 policies, open_clip and MuJoCo.
 """
 
+import os
 from importlib import import_module
+from pathlib import Path
+
+CACHE_DIR = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "lerobot_clip_rt"
+"""What the plugin writes once and reuses: LIBERO's exported init states, the sim arm's URDF."""
 
 _EXPORTS = {
     "ClipImageProcessorStep": "lerobot_clip_rt.policies.common",

@@ -25,7 +25,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-INIT_STATES_CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "lerobot_clip_rt" / "libero_init"
+from lerobot_clip_rt import CACHE_DIR
+
+INIT_STATES_CACHE = CACHE_DIR / "libero_init"
 
 
 def libero_config_file() -> Path:

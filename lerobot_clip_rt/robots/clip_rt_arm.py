@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,6 +19,7 @@ from lerobot.robots import make_robot_from_config
 from lerobot.robots.robot import Robot
 from scipy.spatial.transform import Rotation
 
+from lerobot_clip_rt import CACHE_DIR
 from lerobot_clip_rt.robots.arm_urdf import write_arm_urdf
 from lerobot_clip_rt.robots.clip_rt_tabletop import ClipRTTabletop
 from lerobot_clip_rt.robots.config_clip_rt_arm import ClipRTArmConfig
@@ -29,7 +28,7 @@ from lerobot_clip_rt.robots.delta_ticks import DeltaTicks
 from lerobot_clip_rt.robots.processor_clip_rt_arm import make_clip_rt_arm_pipeline
 from lerobot_clip_rt.vocabulary import GRIPPER_KEEP, is_hold
 
-SIM_ARM_URDF = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "lerobot_clip_rt" / "sim_arm.urdf"
+SIM_ARM_URDF = CACHE_DIR / "sim_arm.urdf"
 """Where the sim arm's URDF is written when ``--robot.urdf`` is not given."""
 
 
