@@ -82,6 +82,10 @@ class ClipRTLanguage(Teleoperator):
         self._reader.start()
         logger.info("%s: type motions such as 'move left a lot' into %s, one per line ('help' lists them)",
                     self.name, self._input_name)  # fmt: skip
+        if self._stream is sys.stdin and sys.stdin.isatty():
+            logger.warning("%s: LeRobot's commands redraw this terminal at every tick, over what you type; type "
+                           "into a named pipe from a second terminal instead (--teleop.input=/tmp/say, then "
+                           "cat > /tmp/say there)", self.name)  # fmt: skip
 
     def calibrate(self) -> None:
         """Nothing to calibrate: the device is a keyboard."""

@@ -155,6 +155,18 @@ def test_typed_lines_become_actions_and_silence_holds(tmp_path, caplog):
     assert not teleop.is_connected
 
 
+def test_typing_into_the_terminal_that_lerobot_redraws_is_warned_against(tmp_path, monkeypatch, caplog):
+    controller, terminal = pty.openpty()
+    with os.fdopen(terminal, "r") as tty, os.fdopen(controller, "w"), open(os.devnull) as no_terminal:
+        for stdin, warned in ((tty, True), (no_terminal, False)):
+            monkeypatch.setattr(sys, "stdin", stdin)
+            caplog.clear()
+            teleop = make_teleoperator_from_config(ClipRTLanguageConfig(input="-", calibration_dir=tmp_path))
+            teleop.connect()
+            teleop.disconnect()
+            assert ("redraw this terminal" in caplog.text) == warned
+
+
 # ------------------------------------------------------------------------ LeRobot's own commands
 
 
