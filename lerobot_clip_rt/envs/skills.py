@@ -131,7 +131,7 @@ WRIST_TURN_JOINT = 5
 """Index of the arm joint that turns the gripper (positive gripper rotation turns it positive)."""
 
 
-def _roll(env: TabletopEnv) -> float:
+def tool_roll(env: TabletopEnv) -> float:
     """The tool's roll from pointing down (positive: tipped to the left, towards pointing at +y)."""
     approach = env.robot.tcp_pose()[1][:, 2]  # (0, 0, -1) at home; rolled by r: (0, sin r, -cos r)
     return float(np.arctan2(approach[1], -approach[2]))
@@ -184,7 +184,7 @@ def _side_grasp(env: TabletopEnv, body: str) -> Iterator[Reach | Gripper | Turn]
         return point if height is None else np.array([*point[:2], height])
 
     yield Gripper(open=True)
-    yield Turn(lambda: side * np.pi / 2 - _roll(env), dim=ROLL_DIM)
+    yield Turn(lambda: side * np.pi / 2 - tool_roll(env), dim=ROLL_DIM)
     yield Turn(fingers_along_x)
     yield Reach(lambda: beside(-SIDE_REACH_M, SAFE_HEIGHT))
     yield Reach(lambda: beside(-SIDE_REACH_M))
@@ -206,3 +206,17 @@ def grasp_and_turn_over(env: TabletopEnv, cup: str) -> Iterator[Reach | Gripper 
         return float(-np.sign(env.joints()[WRIST_TURN_JOINT]) * abs(angle))
 
     yield Turn(rest_of_half_turn)
+
+
+TIP_OVER_LIFT_M = 0.05
+"""How far a grasped cup is lifted before it is tipped in the hand: clear of the table once level."""
+
+
+def grasp_and_tip_over(env: TabletopEnv, body: str) -> Iterator[Reach | Gripper | Turn]:
+    """Grasp ``body`` from above, lift it a little, roll the tool level (towards the table's middle)
+    and let go: it falls on its side (Appendix H's Knock Over: grasp, tilt, open the gripper)."""
+    yield from grasp(env, body)
+    yield Reach(lambda: env.robot.tcp_pose()[0] + np.array([0.0, 0.0, TIP_OVER_LIFT_M]))
+    side = 1.0 if body_position(env, body)[1] < 0 else -1.0
+    yield Turn(lambda: side * np.pi / 2 - tool_roll(env), dim=ROLL_DIM)
+    yield Gripper(open=True)

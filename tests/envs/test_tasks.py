@@ -149,20 +149,58 @@ def test_the_pull_back_car_drives_off_only_after_being_pulled_back_and_let_go():
     env.close()
 
 
-def test_the_press_to_open_trashcan_opens_only_after_its_lid_is_pressed_down():
-    def press(depth: float) -> bool:
+def test_the_press_to_open_trashcan_opens_only_after_its_latch_is_pressed_down():
+    def press(depth: float, from_hinge: float = 0.11, across: float = 0.0) -> bool:
         env.reset(seed=2)
         hinge, rotation = env.robot.body_pose("trash_bin_lid")
-        front = hinge + rotation @ np.array([-0.11, 0, 0.01])
+        spot = hinge + rotation @ np.array([-from_hinge, across, 0.01])
         env.step(np.array([0, 0, 0, 0, 0, 0, 0, GRIPPER_CLOSE]))
-        _go(env, front + np.array([0, 0, 0.06]))
-        _go(env, front - np.array([0, 0, depth]))
-        _go(env, front + np.array([0, 0, 0.15]))
-        return env.task.success(env.robot, env.episode)
+        _go(env, spot + np.array([0, 0, 0.06]))
+        _go(env, spot - np.array([0, 0, depth]))
+        pressed = env.robot.joint_position("trash_bin_lid") < env.task.UNLATCH_RAD
+        _go(env, spot + np.array([0, 0, 0.15]))
+        return pressed, env.task.success(env.robot, env.episode)
 
     env = TabletopEnv("open_trashcan", observation_width=32, observation_height=32, distractors=0)
-    assert not press(-0.01), "coming down to 1 cm above the lid does not unlatch it"
-    assert press(0.005), "pressed down and let go, it springs open"
+    assert press(-0.01) == (False, False), "coming down to 1 cm above the lid does not unlatch it"
+    assert press(0.005) == (True, True), "pressed down at the latch and let go, it springs open"
+    assert press(0.005, from_hinge=0.05) == (True, False), "pressed down near the hinge: no latch there"
+    assert press(0.005, across=0.065) == (True, False), "pressed down at the front corner, beside the latch"
+    env.close()
+
+
+def test_a_cabinet_door_knocked_open_without_holding_its_handle_does_not_count():
+    env, _ = _seed_with("open_cabinet", lambda env: True)
+    env.robot.set_joint_position("cabinet_door", np.radians(60))
+    env.step(np.array([0, 0, 0.01, 0, 0, 0, 0, GRIPPER_KEEP]))
+    assert env.robot.joint_position("cabinet_door") > env.task.OPEN_RAD
+    assert not env.task.success(env.robot, env.episode), "open, but the handle was never held"
+    env.close()
+
+
+def test_knock_over_counts_a_cup_tipped_out_of_the_hand_not_one_pushed_over():
+    env, _ = _seed_with("knock_over", lambda env: True)
+    cup = env.robot.body_pose(env.episode.target)[0]
+    top = cup[2] + 0.045
+    env.step(np.array([0, 0, 0, 0, 0, 0, 0, GRIPPER_CLOSE]))
+    _go(env, cup + np.array([-0.075, 0, 0.15]))
+    _go(env, np.array([cup[0] - 0.075, cup[1], top - 0.025]))
+    _go(env, env.robot.tcp_pose()[0] + np.array([0.15, 0, 0]))  # push it over with the closed fingers
+    tilt = np.degrees(np.arccos(abs(env.robot.body_pose(env.episode.target)[1][2, 2])))
+    assert tilt > 60 and not env.episode.grasped, "the cup lies on its side, never held"
+    assert not env.task.success(env.robot, env.episode), "pushed over is not knocked over from the hand"
+    env.close()
+
+
+def test_close_laptop_does_not_count_a_laptop_shoved_across_the_table():
+    env, _ = _seed_with("close_laptop", lambda env: True)
+    stood_at = env.robot.body_pose("laptop")[0]
+    env.robot.set_joint_position("laptop_lid", 0.0)
+    env.robot.settle(1)
+    assert env.task.success(env.robot, env.episode), "shut where it stands"
+    env.robot.set_body_pose("laptop", stood_at + np.array([0.05, 0, 0]))
+    env.robot.settle(1)
+    assert not env.task.success(env.robot, env.episode), "shut, but 5 cm from where it stood"
     env.close()
 
 
@@ -289,9 +327,8 @@ def test_the_marker_draws_where_its_tip_touches_the_board_and_the_line_is_judged
     env.close()
 
 
-def test_a_stroke_that_runs_off_the_board_ends_at_its_edge():
-    env = TabletopEnv("draw_line", observation_width=32, observation_height=32, distractors=0)
-    env.reset(seed=0)
+def test_a_stroke_that_runs_off_the_board_ends_at_its_edge_and_does_not_count():
+    env, _ = _seed_with("draw_line", lambda env: env.episode.progress["mode"] == "horizontally")
     board, half = env.robot.body_pose("whiteboard")[0][:2], np.array(BOARD_HALF[:2])
     height = env.task.TIP_BELOW_TCP + env.task.board_top(env.robot) - 0.002
     _go(env, np.array([*board, 0.2]))
@@ -299,6 +336,8 @@ def test_a_stroke_that_runs_off_the_board_ends_at_its_edge():
     _go(env, np.array([board[0], board[1] + half[1] + 0.06, height]))
     (line,) = env.episode.progress["lines"]
     np.testing.assert_allclose(line[-1], [board[0], board[1] + half[1]], atol=0.005)
+    assert np.linalg.norm(line[-1] - line[0]) > env.task.MIN_LENGTH_M, "long enough, and horizontal"
+    assert not env.task.success(env.robot, env.episode), "a line over the board's edge does not count"
     env.close()
 
 

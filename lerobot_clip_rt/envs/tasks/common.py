@@ -26,6 +26,7 @@ from lerobot_clip_rt.envs.skills import (
     above,
     body_position,
     grasp,
+    grasp_and_tip_over,
     grasp_and_turn_over,
     lift,
     onto_axis,
@@ -203,7 +204,7 @@ class PlaceTask(Task):
 
 
 class PushTask(Task):
-    name, max_steps, objects = "push", 60, ("dice", "dice", "cup")
+    name, max_steps, objects = "push", 80, ("dice", "dice", "cup")
     needed = 2
 
     def instruction(self, episode: Episode) -> str:
@@ -238,6 +239,9 @@ class MoveTask(Task):
 
 
 class KnockOverTask(Task):
+    """Grasp the cup, tilt it in the hand and let go, so that it falls over (Appendix H). A cup
+    pushed over without having been held does not count: a random walk of the arm does that."""
+
     name, max_steps, objects = "knock_over", 25, ("cup", "dice", "dice")
 
     def instruction(self, episode: Episode) -> str:
@@ -245,14 +249,11 @@ class KnockOverTask(Task):
 
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
         axis = robot.body_pose(episode.target)[1][:, 2]
-        return bool(np.degrees(np.arccos(np.clip(abs(axis[2]), 0, 1))) > 60)
+        lying = np.degrees(np.arccos(np.clip(abs(axis[2]), 0, 1))) > 60
+        return bool(lying and episode.grasped and robot.attached != episode.target)
 
     def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
-        target = env.episode.target
-        yield Gripper(open=False)
-        yield Reach(lambda: body_position(env, target) + np.array([-0.075, 0, SAFE_HEIGHT]))
-        yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], top_of(env, target) - 0.025]))
-        yield Reach(lambda: env.robot.tcp_pose()[0] + np.array([0.15, 0, 0]))
+        yield from grasp_and_tip_over(env, env.episode.target)
 
 
 class FlipTask(CupTask):

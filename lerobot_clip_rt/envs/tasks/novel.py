@@ -200,7 +200,7 @@ def _draw_line(env: TabletopEnv) -> Iterator[Reach | Gripper]:
     tip_offset = env.task.TIP_BELOW_TCP  # the tool points down: the tip is this far below the tcp
     yield Reach(lambda: np.array([*start, SAFE_HEIGHT + 0.05]))
     yield Reach(lambda: np.array([*start, env.task.board_top(env.robot) + tip_offset - 0.002]))
-    yield Reach(lambda: np.array([*end, env.robot.tcp_pose()[0][2]]))
+    yield Reach(lambda: np.array([*end, env.robot.tcp_pose()[0][2]]), careful=True)  # not over the edge
     yield lift(env)
 
 
@@ -228,29 +228,35 @@ def _erase(env: TabletopEnv) -> Iterator[Reach | Gripper]:
 
 class CloseLaptopTask(Task):
     """Novel: the laptop faces away from the robot with its lid open, leaning towards the robot;
-    come behind it and push forward until it falls shut (Appendix H)."""
+    come behind it and push forward until it falls shut (Appendix H). It stands to the left or the
+    right of the arm's home, whose wrist would otherwise sweep the lid shut by chance. Shoving the
+    whole laptop across the table does not count: its base has to stay within ``MAX_SHIFT_M`` of
+    where it stood."""
 
     name, max_steps = "close_laptop", 30
     objects = ()
     CLOSED_RAD = 0.17
+    MAX_SHIFT_M = 0.02
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
         extra, colors = fixtures_and_distractors(robot, rng, ("laptop",), (), distractors)
         robot.set_color("laptop", (0.3, 0.3, 0.32, 1))
-        laptop = np.array([rng.uniform(0.45, 0.55), rng.uniform(-0.15, 0.15)])
+        laptop = np.array([rng.uniform(0.45, 0.55), rng.choice([-1, 1]) * rng.uniform(0.14, 0.22)])
         robot.set_body_pose("laptop", np.array([*laptop, LAPTOP_HALF[2] + 0.001]))
         robot.turn_body("laptop", float(np.pi + rng.uniform(-0.2, 0.2)))  # the hinge on the robot's side
         robot.set_joint_position("laptop_lid", LID_OPEN_RAD)
         place_clear_of(robot, rng, extra, laptop)
         episode = Episode(instruction=self.instruction(None), target="laptop")
         episode.colors = {"laptop": "grey", **colors}
+        episode.progress["stood_at"] = laptop
         return episode
 
     def instruction(self, episode: Episode | None) -> str:
         return "close the laptop"
 
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        return robot.joint_position("laptop_lid") < self.CLOSED_RAD
+        shift = np.linalg.norm(robot.body_pose("laptop")[0][:2] - episode.progress["stood_at"])
+        return bool(robot.joint_position("laptop_lid") < self.CLOSED_RAD and shift < self.MAX_SHIFT_M)
 
     def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
         yield from _close_lid(env, "laptop_lid")
@@ -307,16 +313,32 @@ class PlayCarTask(Task):
 
 
 class OpenTrashcanTask(Task):
-    """Novel: a press-to-open trash can. Press the lid down, lift the arm, and it springs open.
+    """Novel: a press-to-open trash can. Press the lid down at its latch, lift the arm, and it
+    springs open (Appendix H: "precisely press the lid downward and lift its arm").
 
-    The latch is a rule, not a mechanism: while latched a stiff spring holds the lid shut; pressing
-    the lid 3 degrees into the can unlatches it, and a spring towards 75 degrees opens it once
+    The latch is a rule, not a mechanism: while latched a stiff spring holds the lid shut. Pressing
+    the lid 3 degrees into the can unlatches it only when the tool presses on the latch, a patch
+    at the middle of the lid's front edge (``in_latch_zone``); a press elsewhere on the lid, or
+    with the wrist, does nothing. Once unlatched, a spring towards 75 degrees opens the lid when
     nothing holds it down.
     """
 
     name, max_steps = "open_trashcan", 30
     objects = ()
     UNLATCH_RAD, OPEN_RAD, OPENED_RAD = -0.03, 1.3, 1.0
+    LATCH_FROM_HINGE = (0.1, 0.17)
+    """The latch patch, along the lid from its hinge (m; the lid is 16 cm deep)."""
+    LATCH_HALF_WIDTH = 0.045
+    LATCH_REACH_M = 0.03
+    """How far above the lid's surface the tool centre may be while it presses there."""
+
+    def in_latch_zone(self, robot: TabletopRobot) -> bool:
+        """The tool centre is over the latch patch and within ``LATCH_REACH_M`` of the lid's top."""
+        hinge, rotation = robot.body_pose("trash_bin_lid")
+        along, across, up = rotation.T @ (robot.tcp_pose()[0] - hinge)
+        low, high = self.LATCH_FROM_HINGE
+        return bool(low <= -along <= high and abs(across) <= self.LATCH_HALF_WIDTH
+                    and up <= 2 * BIN_LID_HALF[2] + self.LATCH_REACH_M)  # fmt: skip
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
         extra, colors = fixtures_and_distractors(robot, rng, ("trash_bin",), ("trash_bin",), distractors)
@@ -333,7 +355,8 @@ class OpenTrashcanTask(Task):
         return "open the trashcan"
 
     def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
-        if not episode.progress.get("unlatched") and robot.joint_position("trash_bin_lid") < self.UNLATCH_RAD:
+        pressed = robot.joint_position("trash_bin_lid") < self.UNLATCH_RAD
+        if not episode.progress.get("unlatched") and pressed and self.in_latch_zone(robot):
             episode.progress["unlatched"] = True
             robot.set_joint_spring("trash_bin_lid", stiffness=0.6, rest=self.OPEN_RAD)
         elif episode.progress.get("unlatched") and robot.joint_position("trash_bin_lid") < self.OPENED_RAD:
@@ -423,7 +446,8 @@ class DrawLineTask(Task):
 
     The ink is a rule: while the marker's tip is within 5 mm of the board's height, each step's
     motion leaves a straight stroke on the part of it over the board, and strokes that follow each
-    other make one line; running off the board's edge ends the line there.
+    other make one line; running off the board's edge ends the line there, and a vertical or
+    horizontal line that runs over an edge does not count (an arm swept across the board draws one).
     """
 
     name, max_steps = "draw_line", 30
@@ -504,7 +528,10 @@ class DrawLineTask(Task):
             return False
         if mode in ("vertically", "horizontally"):
             axis = 0 if mode == "vertically" else 1
+            board, half = robot.body_pose("whiteboard")[0][:2], np.array(BOARD_HALF[:2]) - 1e-6
             for line in lines:
+                if any(np.any(np.abs(end - board) >= half) for end in (line[0], line[-1])):
+                    continue  # over the board's edge
                 chord = line[-1] - line[0]
                 length = np.linalg.norm(chord)
                 if length >= self.MIN_LENGTH_M and abs(chord[axis]) >= np.cos(np.radians(self.MAX_ANGLE_DEG)) * length:
@@ -637,7 +664,8 @@ class OpenCabinetTask(Task):
 
     The door turns on a MuJoCo hinge. Holding its handle is a simplification like the grasp: once
     the fingers close on it, the door stops colliding and turns to the hinge angle that brings the
-    handle nearest the hand, until the fingers open. It counts as open at 40 degrees.
+    handle nearest the hand, until the fingers open. It counts as open at 40 degrees once the handle
+    has been held (the paper: "pick up the cabinet handle"); a door knocked open does not count.
     """
 
     name, max_steps = "open_cabinet", 40
@@ -666,8 +694,12 @@ class OpenCabinetTask(Task):
             rotation = robot.body_pose("cabinet")[1] @ Rotation.from_euler("z", -door_angle).as_matrix()
         return hinge + rotation @ np.array(CABINET_HANDLE)
 
+    def after_step(self, robot: TabletopRobot, episode: Episode) -> None:
+        episode.progress["handle_held"] = episode.progress.get("handle_held") or robot.held_handle is not None
+
     def success(self, robot: TabletopRobot, episode: Episode) -> bool:
-        return robot.joint_position("cabinet_door") > self.OPEN_RAD
+        opened = robot.joint_position("cabinet_door") > self.OPEN_RAD
+        return bool(opened and episode.progress.get("handle_held"))
 
     def plan(self, env: TabletopEnv) -> Iterator[SubGoal]:
         yield from _open_door(env)
