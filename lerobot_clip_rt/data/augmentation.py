@@ -21,6 +21,10 @@ Where this differs from Algorithm 1, and why (measured in docs/data_collection.m
   there; re-walking them in 1 cm steps replaced it with labels the camera cannot tell apart.
 * With the fingers open and the tool low, a deviation goes upwards (``LOW_TOOL_M``): a sideways
   one can knock the object about to be grasped, and the demo's own steps then miss it.
+* With an object held and the tool low, a deviation backs off the way the tool came, against the
+  largest part of the motion left to the waypoint (never down): an upward one lifted what the
+  demo kept on the table (a slide counts only an object that stayed within 2 cm of it), and a
+  sideways one swept the fingers, which stick out along y, into the object the slide was nearing.
 
 The augmented actions are executed in the sim, so every recorded state has its real image;
 trajectories the sim cannot execute (workspace clipping, collisions) are reported and dropped.
@@ -149,11 +153,18 @@ def _largest_steps(distance: np.ndarray) -> list[tuple[int, float]]:
     return steps
 
 
-def augment(actions: np.ndarray, rng: random.Random, open_and_low: np.ndarray | None = None) -> list[AugmentedStep]:
+def augment(
+    actions: np.ndarray,
+    rng: random.Random,
+    open_and_low: np.ndarray | None = None,
+    held_and_low: np.ndarray | None = None,
+) -> list[AugmentedStep]:
     """One augmented trajectory for a demo's (T, 8) actions.
 
     ``open_and_low`` (T,) marks the demo steps before which the fingers are open and the tool is
-    below ``LOW_TOOL_M`` (``fingers_open_and_low``); their deviations go upwards. None: no step is.
+    below ``LOW_TOOL_M`` (``fingers_open_and_low``); their deviations go upwards. ``held_and_low``
+    marks those before which an object is held that low (``holding_low``); theirs stay level.
+    None: no step is.
     """
     actions = np.asarray(actions, dtype=np.float64)
     out: list[AugmentedStep] = []
@@ -176,7 +187,8 @@ def augment(actions: np.ndarray, rng: random.Random, open_and_low: np.ndarray | 
         for t in range(fine_start, end):
             to_waypoint = actions[t:end, :3].sum(axis=0)
             if np.linalg.norm(to_waypoint) > EPSILON_M:
-                deviation = _deviation(to_waypoint, rng, upward_only=open_and_low is not None and open_and_low[t])
+                deviation = _deviation(to_waypoint, rng, upward_only=open_and_low is not None and open_and_low[t],
+                                       back_off=held_and_low is not None and held_and_low[t])  # fmt: skip
                 recovery = -deviation
                 recovery[7] = GRIPPER_KEEP
                 out += [AugmentedStep(deviation, "deviation", segment), AugmentedStep(recovery, "recovery", segment)]
@@ -193,12 +205,21 @@ def _turns_before_moving(actions: np.ndarray) -> bool:
     return bool(turning.size and (not moving.size or turning[0] < moving[0]))
 
 
-def _deviation(remaining: np.ndarray, rng: random.Random, upward_only: bool = False) -> np.ndarray:
+def _deviation(
+    remaining: np.ndarray, rng: random.Random, upward_only: bool = False, back_off: bool = False
+) -> np.ndarray:
     """A one-axis step that takes the gripper farther from the waypoint (z only ever upwards).
 
     ``upward_only`` keeps it on z, unless no upward step of S leads away: the waypoint is at least
     5 cm above, the fingers are leaving the table, and a sideways step is allowed again.
+    ``back_off`` takes it against the largest part of ``remaining``, back along the way it came,
+    unless that is down (a held object being lifted off the table).
     """
+    if back_off:
+        axis = int(np.argmax(np.abs(remaining)))
+        candidate = _single_axis(axis, -float(np.sign(remaining[axis])) * rng.choice(STEP_SIZES_M))
+        if axis != 2 or candidate[2] > 0:
+            return candidate
     distance = np.linalg.norm(remaining)
     upward_only = upward_only and any(np.linalg.norm(remaining - (0, 0, size)) > distance for size in STEP_SIZES_M)
     while True:
@@ -218,6 +239,18 @@ def fingers_open_and_low(steps: list[Step], starts_open: bool) -> np.ndarray:
         marks.append(is_open and step.prev_eef_pose[2] < LOW_TOOL_M)
         if is_gripper_event(step.action):
             is_open = bool(step.action[7] == GRIPPER_OPEN)
+    return np.array(marks, dtype=bool)
+
+
+def holding_low(env: TabletopEnv, seed: int, actions: np.ndarray) -> np.ndarray:
+    """Per step of a demo replayed in ``env`` from scene ``seed``: whether an object is held and the
+    tool is below ``LOW_TOOL_M`` before it (the recording does not say what the fingers hold)."""
+    env.render_observations = False
+    env.reset(seed=seed)
+    marks = []
+    for action in actions:
+        marks.append(env.robot.attached is not None and env.robot.tcp_pose()[0][2] < LOW_TOOL_M)
+        env.step(action)
     return np.array(marks, dtype=bool)
 
 
@@ -355,6 +388,7 @@ def _augment_demo(
     env.render_observations = False
     env.reset(seed=meta["seed"])
     open_and_low = fingers_open_and_low(demo, starts_open=env.robot.gripper_open)
+    held_and_low = holding_low(env, meta["seed"], actions)
     counts["demos"] += 1
     for k in range(config.per_demo):
         target = episode_path(config.output, directory.parent.name, episode_index(directory) * config.per_demo + k)
@@ -364,7 +398,7 @@ def _augment_demo(
             continue
         shutil.rmtree(target, ignore_errors=True)
         rng = random.Random(f"{config.seed}/{directory.parent.name}/{directory.name}/{k}")
-        trajectory = augment(actions, rng, open_and_low)
+        trajectory = augment(actions, rng, open_and_low, held_and_low)
         writer = EpisodeWriter(target, {**meta, "source": "augmented", "augments": str(directory), "sta_index": k})
         try:
             report = execute_in_sim(env, meta["seed"], trajectory, writer, rng)

@@ -15,6 +15,7 @@ from lerobot_clip_rt.data.augmentation import (
     augment_demos,
     execute_in_sim,
     fingers_open_and_low,
+    holding_low,
     is_gripper_event,
     segment_bounds,
     segment_sums,
@@ -150,6 +151,33 @@ def test_deviations_near_the_table_with_open_fingers_go_upwards():
     lift = np.stack([_a("raise arm up by 10cm")])
     steps = augment(lift, random.Random(0), np.array([True]))
     assert [s.kind for s in steps] == ["deviation", "recovery", "fine"] and steps[0].action[:2].any()
+
+
+def test_deviations_with_an_object_held_low_back_off_the_way_it_came_and_never_go_down():
+    slide = np.stack([_a(t) for t in ["move arm to the right by 10cm", "move arm to the right by 5cm",
+                                      "move arm to the right by 1cm", "move arm to the right by 1cm"]])  # fmt: skip
+    lift = np.stack([_a("raise arm up by 10cm")])
+    for seed in range(20):
+        steps = augment(slide, random.Random(seed), held_and_low=np.ones(len(slide), dtype=bool))
+        np.testing.assert_allclose(segment_sums(steps)[0], slide[:, :7].sum(axis=0), atol=1e-6)
+        deviations = [s.action for s in steps if s.kind == "deviation"]
+        assert len(deviations) == 3 and all(d[1] > 0 and not d[[0, 2]].any() for d in deviations), deviations
+        # Lifting a held object off the table, backing off would be down: it deviates as usual instead.
+        (deviation,) = [s.action for s in augment(lift, random.Random(seed), held_and_low=np.array([True]))
+                        if s.kind == "deviation"]  # fmt: skip
+        assert deviation[2] >= 0
+
+
+def test_the_demo_is_replayed_to_find_where_an_object_is_held_low(tmp_path):
+    collect(TeleopConfig(tasks=["slide"], episodes=1, operator="scripted", image_size=32, output=tmp_path))
+    (directory,) = episode_directories(tmp_path)
+    demo = read_episode(directory)
+    env = TabletopEnv("slide", observation_width=32, observation_height=32, episode_length=10_000)
+    marks = holding_low(env, episode_meta(directory)["seed"], np.stack([s.action for s in demo]))
+    closes = [i for i, s in enumerate(demo) if is_gripper_event(s.action) and s.action[7] == 0]
+    assert not marks[: closes[0] + 1].any(), "nothing is held until the fingers close on the object"
+    assert marks[closes[0] + 1], "the slide starts with the object held at table height"
+    env.close()
 
 
 def test_free_form_remainders_keep_sums_and_get_text():
