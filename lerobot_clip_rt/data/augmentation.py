@@ -163,7 +163,7 @@ def augment(
 
     ``open_and_low`` (T,) marks the demo steps before which the fingers are open and the tool is
     below ``LOW_TOOL_M`` (``fingers_open_and_low``); their deviations go upwards. ``held_and_low``
-    marks those before which an object is held that low (``holding_low``); theirs stay level.
+    marks those before which an object is held that low (``holding_low``); theirs back off.
     None: no step is.
     """
     actions = np.asarray(actions, dtype=np.float64)

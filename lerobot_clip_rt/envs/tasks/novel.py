@@ -319,8 +319,8 @@ class OpenTrashcanTask(Task):
     The latch is a rule, not a mechanism: while latched a stiff spring holds the lid shut. Pressing
     the lid 3 degrees into the can unlatches it only when the tool presses on the latch, a patch
     at the middle of the lid's front edge (``in_latch_zone``); a press elsewhere on the lid, or
-    with the wrist, does nothing. Once unlatched, a spring towards 75 degrees opens the lid when
-    nothing holds it down.
+    with the tool centre more than 3 cm above it, does nothing. Once unlatched, a spring towards
+    75 degrees opens the lid when nothing holds it down.
     """
 
     name, max_steps = "open_trashcan", 30
