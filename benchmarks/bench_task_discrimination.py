@@ -27,9 +27,9 @@ import numpy as np
 from lerobot_clip_rt.data.teleop import TeleopConfig, collect
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
 from lerobot_clip_rt.envs.tasks import TASKS
+from lerobot_clip_rt.pipeline import EVAL_SEED
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
-EVAL_SEED = 1_000_000
 TRANSLATIONS = 24
 """The lookup table's first 24 primitives move the arm along x, y or z."""
 
