@@ -22,7 +22,9 @@ import open_clip
 import torch
 import torch.nn.functional as F
 from huggingface_hub.constants import SAFETENSORS_SINGLE_FILE
+from open_clip.modified_resnet import ModifiedResNet
 from open_clip.transform import PreprocessCfg, merge_preprocess_dict
+from open_clip.transformer import VisionTransformer
 from safetensors.torch import load_file
 from torch import Tensor, nn
 
@@ -35,6 +37,12 @@ open_clip.add_model_config(Path(__file__).parent / "model_configs")
 
 BACKBONE_PREFIX = "backbone.clip."
 """Prefix of the open_clip model's weights in a CLIP-RT / CLIP-RT+ policy's model.safetensors."""
+FILM_PREFIX = "backbone.film."
+"""Prefix of the instruction FiLM's weights (``fusion="film"``) in the same file."""
+
+FUSIONS = ("sum", "film")
+"""How the context combines image and instruction: the paper's sum, or the sum over an image
+embedding that the instruction also conditions (FiLM on the vision tower's stages)."""
 
 
 def _is_policy_folder(pretrained: str) -> bool:
@@ -94,6 +102,7 @@ class ClipBackbone(nn.Module):
         load_weights: bool = True,
         logit_bias_init: float | None = None,
         inference_dtype: torch.dtype = torch.float32,
+        fusion: str = "sum",
     ):
         super().__init__()
         # Only an explicit bias overrides the model config's (clip-rt-tiny's JSON sets one).
@@ -108,6 +117,7 @@ class ClipBackbone(nn.Module):
             self.clip = open_clip.create_model(model_name, pretrained=None if weights_follow else pretrained, **bias)
         finally:
             factory_log.setLevel(level)
+        self.film = InstructionFilm(self.clip.visual, self.embed_dim) if fusion == "film" else None
         if from_policy:
             self._load_policy_backbone(Path(pretrained))
         if logit_bias_init is not None:  # open_clip zero-fills a bias a CLIP checkpoint lacks
@@ -132,14 +142,21 @@ class ClipBackbone(nn.Module):
         self.register_load_state_dict_post_hook(lambda module, _keys: module.invalidate_cache())
 
     def _load_policy_backbone(self, folder: Path) -> None:
-        """The open_clip weights of a saved CLIP-RT / CLIP-RT+ policy (its ``backbone.clip.*`` entries)."""
-        weights = load_file(folder / SAFETENSORS_SINGLE_FILE)
+        """The open_clip weights of a saved CLIP-RT / CLIP-RT+ policy (its ``backbone.clip.*``
+        entries), and its instruction FiLM where both that policy and this one have one."""
+        file = folder / SAFETENSORS_SINGLE_FILE
+        weights = load_file(file)
         clip = {k.removeprefix(BACKBONE_PREFIX): v for k, v in weights.items() if k.startswith(BACKBONE_PREFIX)}
+        film = {k.removeprefix(FILM_PREFIX): v for k, v in weights.items() if k.startswith(FILM_PREFIX)}
         if not clip:
-            raise ConfigError(f"{folder / SAFETENSORS_SINGLE_FILE} holds no '{BACKBONE_PREFIX}*' weights: "
-                              "not a CLIP-RT or CLIP-RT+ checkpoint")  # fmt: skip
+            raise ConfigError(f"{file} holds no '{BACKBONE_PREFIX}*' weights: not a CLIP-RT or CLIP-RT+ checkpoint")
+        if film and self.film is None:
+            raise ConfigError(f"the backbone in {folder} was trained with fusion=film: pass --policy.fusion=film, "
+                              "or its image embeddings lose the instruction they were trained with")  # fmt: skip
         try:
             self.clip.load_state_dict(clip)
+            if film:
+                self.film.load_state_dict(film)
         except RuntimeError as error:
             raise ConfigError(f"the backbone in {folder} does not fit this clip_model: {error}") from error
 
@@ -185,28 +202,45 @@ class ClipBackbone(nn.Module):
         """The paper's instruction prompt around a lower-cased instruction."""
         return self.instruction_prompt.format(instruction=instruction.strip().lower())
 
-    def encode_image(self, images: Tensor) -> Tensor:
+    def encode_image(self, images: Tensor, instruction_embedding: Tensor | None = None) -> Tensor:
         """Raw (unnormalised) image embeddings of CLIP-preprocessed images (B, 3, S, S).
 
+        With ``fusion="film"`` the instruction embeddings (B, D) condition the vision tower.
         The images go in channels-last: on a CPU oneDNN's convolutions then run clip-rt-tiny's
         tower's forward and backward pass about a fifth faster. The weights stay in the default
         layout, which is as fast and which LeRobot's checkpoints (safetensors) require.
         """
-        return self.clip.encode_image(images.contiguous(memory_format=torch.channels_last))
+        images = images.contiguous(memory_format=torch.channels_last)
+        return self._run_tower(self.clip.visual, images, instruction_embedding)
 
     @torch.no_grad()
-    def infer_image(self, images: Tensor) -> Tensor:
+    def infer_image(self, images: Tensor, instruction_embedding: Tensor | None = None) -> Tensor:
         """``encode_image`` for inference, with the image tower in ``inference_dtype``; float32 out.
 
         On a CPU with AVX512-BF16 (and on a GPU) a bfloat16 tower takes about a third of the
         float32 time (``benchmarks/bench_inference.py``); training never runs it.
         """
         if self.inference_dtype == torch.float32:
-            return self.encode_image(images)
+            return self.encode_image(images, instruction_embedding)
         if not self._inference_tower:
             self._inference_tower.append(copy.deepcopy(self.clip.visual).to(self.inference_dtype).eval())
         images = images.to(self.inference_dtype).contiguous(memory_format=torch.channels_last)
-        return self._inference_tower[0](images).float()
+        return self._run_tower(self._inference_tower[0], images, instruction_embedding).float()
+
+    def _run_tower(self, tower: nn.Module, images: Tensor, instruction_embedding: Tensor | None) -> Tensor:
+        if self.film is None:
+            return tower(images)
+        if instruction_embedding is None:
+            raise ValueError("fusion=film encodes an image together with its instruction: pass its embedding")
+        handles = [
+            tower.get_submodule(name).register_forward_hook(_modulate(scale, shift))
+            for name, (scale, shift) in zip(self.film.stages, self.film(instruction_embedding), strict=True)
+        ]
+        try:
+            return tower(images)
+        finally:
+            for handle in handles:
+                handle.remove()
 
     def encode_text(self, texts: list[str]) -> Tensor:
         """Raw text embeddings; each distinct string is encoded once."""
@@ -271,3 +305,58 @@ class ClipBackbone(nn.Module):
         the instruction's, so a raw sum would hide the image from the loss.
         """
         return F.normalize(F.normalize(image_embedding, dim=-1) + F.normalize(instruction_embedding, dim=-1), dim=-1)
+
+
+class InstructionFilm(nn.Module):
+    """FiLM (Perez et al., 2018) of the vision tower by the instruction: a per-channel scale and
+    shift of each stage's output, predicted from the instruction embedding.
+
+    The paper's context adds the image and instruction embeddings, so the chosen primitive is an
+    image term plus an instruction prior that never looks at the image (``docs/design.md``):
+    "the red cup" cannot select one cup among several. Conditioning the tower lets the image
+    embedding depend on which object the instruction names. The generator starts at zero, so a
+    model starts as the paper's and a pretrained backbone's embeddings are unchanged at step 0.
+    Its input is standardised per dimension (batch statistics in training, running ones after):
+    instructions that differ in one word embed at cosine 0.95-0.999, and without it the
+    generator could not tell them apart, nor pass the text tower a gradient to separate them.
+    Stages: a ModifiedResNet's four residual stages; four evenly spaced ViT blocks.
+    """
+
+    def __init__(self, visual: nn.Module, embed_dim: int):
+        super().__init__()
+        if isinstance(visual, ModifiedResNet):
+            self.stages = [f"layer{i}" for i in range(1, 5)]
+            widths = [visual.get_submodule(name)[-1].conv3.out_channels for name in self.stages]
+        elif isinstance(visual, VisionTransformer):
+            depth = len(visual.transformer.resblocks)
+            self.stages = [f"transformer.resblocks.{depth * k // 4 - 1}" for k in range(1, 5)]
+            widths = [visual.transformer.width] * len(self.stages)
+        else:
+            raise ConfigError(f"fusion=film supports open_clip's ModifiedResNet and VisionTransformer image "
+                              f"towers, not {type(visual).__name__}")  # fmt: skip
+        self.widths = widths
+        self.standardize = nn.BatchNorm1d(embed_dim, affine=False)
+        self.generator = nn.Linear(embed_dim, 2 * sum(widths))
+        nn.init.zeros_(self.generator.weight)
+        nn.init.zeros_(self.generator.bias)
+
+    def forward(self, instruction_embedding: Tensor) -> list[tuple[Tensor, Tensor]]:
+        """(scale, shift) per stage, each (B, C)."""
+        x = F.normalize(instruction_embedding, dim=-1)
+        if self.training and len(x) < 2:  # one row has no spread to standardise by
+            norm = self.standardize
+            x = F.batch_norm(x, norm.running_mean, norm.running_var, training=False, eps=norm.eps)
+        else:
+            x = self.standardize(x)
+        params = self.generator(x).split([w for w in self.widths for _ in range(2)], dim=-1)
+        return [(1 + params[2 * i], params[2 * i + 1]) for i in range(len(self.widths))]
+
+
+def _modulate(scale: Tensor, shift: Tensor) -> Callable:
+    """A forward hook that scales and shifts a stage's channels: (B, C, H, W) maps or (B, N, C) tokens."""
+
+    def hook(_module: nn.Module, _inputs: tuple, output: Tensor) -> Tensor:
+        shape = (len(output), -1, 1, 1) if output.ndim == 4 else (len(output), 1, -1)
+        return output * scale.to(output.dtype).view(shape) + shift.to(output.dtype).view(shape)
+
+    return hook

@@ -10,10 +10,12 @@
    of the 58 primitive embeddings (``clip-rt-plot``).
 
 Every stage leaves a ``.done`` marker; a rerun reuses finished stages unless ``--redo=true``.
-Ablations run through flags on the same data and budget: ``--methods='[clip_rt,passive,action,zero,clip_rt_plus]'``
+Ablations run through flags on the same data and budget: ``--methods='[clip_rt,passive,action,zero,clip_rt_plus,film]'``
 (CLIP-RT-Passive: no STA data; CLIP-RT-Action: primitives as action tokens; CLIP-RT-Zero: no
 in-domain fine-tuning; CLIP-RT+: the demo's trained CLIP-RT plus the action-chunk decoder,
-regressing the recorded actions with L1, from ``configs/demo_tabletop_plus.json``),
+regressing the recorded actions with L1, from ``configs/demo_tabletop_plus.json``; film: CLIP-RT
+whose instruction also conditions the vision tower, ``--policy.fusion=film``, for scenes with
+distractors),
 ``--few_shot='[1,5,10]'`` (demos per task) and ``--single_task=true`` (one policy per task).
 ``--pretrained=<checkpoint>`` (from ``clip-rt-pretrain``) makes every CLIP-RT training run
 fine-tune that checkpoint, and Zero evaluate it as is; without it Zero is the tiny backbone's
@@ -42,7 +44,7 @@ from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.pipeline import EVAL_SEED, Stages, cli_path, run_cli, teleop_stage, train_stage
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
-METHODS = ("clip_rt", "passive", "action", "zero", "clip_rt_plus")
+METHODS = ("clip_rt", "passive", "action", "zero", "clip_rt_plus", "film")
 EVAL_VIDEO_SIZE = 128
 """Frame size of the videos lerobot-eval records of its first ten episodes: a 128 px frame renders
 in about half the time of the env's default 256 px."""
@@ -143,7 +145,8 @@ def run_demo(config: DemoConfig) -> dict:
         elif method == "passive":
             runs[method] = (dataset("passive", [teleop]), {})
         else:
-            runs[method] = (full, {"policy.action_representation": "tokens"} if method == "action" else {})
+            overrides = {"action": {"policy.action_representation": "tokens"}, "film": {"policy.fusion": "film"}}
+            runs[method] = (full, overrides.get(method, {}))
     for shots in config.few_shot:
 
         def subset_work(folder: Path, shots: int = shots) -> None:

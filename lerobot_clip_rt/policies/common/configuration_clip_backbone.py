@@ -10,7 +10,7 @@ from lerobot.optim.optimizers import AdamWConfig
 from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
 from lerobot.utils.constants import ACTION
 
-from lerobot_clip_rt.backbone import DEFAULT_INSTRUCTION_PROMPT, resolve_pretrained
+from lerobot_clip_rt.backbone import DEFAULT_INSTRUCTION_PROMPT, FUSIONS, resolve_pretrained
 from lerobot_clip_rt.errors import ConfigError
 
 INFERENCE_DTYPES = ("float32", "bfloat16")
@@ -43,6 +43,12 @@ class ClipBackboneConfig(PreTrainedConfig):
     # GPU, choosing the float32 primitive on >= 99% of frames (benchmarks/README.md). Training
     # always runs in float32.
     inference_dtype: str = "float32"
+    # How the context combines image and instruction. "sum" is the paper's c = f(image) + g(instruction):
+    # the instruction shifts every image's scores alike, so it cannot pick one object among
+    # several. "film" also lets the instruction scale and shift the vision tower's channels
+    # (starting from the paper's model), so the image embedding depends on what the
+    # instruction names: for scenes with distractors (docs/design.md).
+    fusion: str = "sum"
 
     # The backbone sees CLIP-normalised images (the processor applies open_clip's mean/std),
     # and the actions are used in their own units: nothing else is normalised.
@@ -70,6 +76,8 @@ class ClipBackboneConfig(PreTrainedConfig):
             raise ConfigError(
                 f"inference_dtype must be one of {', '.join(INFERENCE_DTYPES)}, got '{self.inference_dtype}'"
             )
+        if self.fusion not in FUSIONS:
+            raise ConfigError(f"fusion must be one of {', '.join(FUSIONS)}, got '{self.fusion}'")
         low, high = self.train_crop_scale
         if not 0 < low <= high <= 1:
             raise ConfigError(f"train_crop_scale must satisfy 0 < low <= high <= 1, got {self.train_crop_scale}")

@@ -35,6 +35,7 @@ class ClipBackbonePolicy(PreTrainedPolicy):
             load_weights=load_backbone_weights,
             logit_bias_init=logit_bias_init,
             inference_dtype=getattr(torch, config.inference_dtype),
+            fusion=config.fusion,
         )
         if config.freeze_token_embedding:
             self.backbone.clip.token_embedding.requires_grad_(False)
@@ -69,11 +70,13 @@ class ClipBackbonePolicy(PreTrainedPolicy):
         """
         images = batch[self.config.camera_key]
         if not for_loss:
-            return self.backbone.infer_image(images), self.backbone.cached_instructions(_tasks(batch))
+            instructions = self.backbone.cached_instructions(_tasks(batch))
+            return self.backbone.infer_image(images, instructions), instructions
         self.backbone.invalidate_cache()
         if self.training:
             images = torch.stack([self._train_crop(image) for image in images])
-        return self.backbone.encode_image(images), self.backbone.encode_instructions(_tasks(batch))
+        instructions = self.backbone.encode_instructions(_tasks(batch))
+        return self.backbone.encode_image(images, instructions), instructions
 
 
 def _tasks(batch: dict[str, Any]) -> list[str]:
