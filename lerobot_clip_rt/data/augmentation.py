@@ -25,6 +25,12 @@ Where this differs from Algorithm 1, and why (measured in docs/data_collection.m
   largest part of the motion left to the waypoint (never down): an upward one lifted what the
   demo kept on the table (a slide counts only an object that stayed within 2 cm of it), and a
   sideways one swept the fingers, which stick out along y, into the object the slide was nearing.
+* A deviation never takes the tool nearer the arm's base than the demo came. There the arm folds,
+  and with a turned tool (the cabinet's handle, gripped from the front) it cannot follow: such
+  deviations were most of open_cabinet's drops.
+* A demo's own step counts as blocked only when it ends more than ``MAX_REACH_ERROR_M`` farther
+  from its target than it did in the demo: pulling the cabinet's door, the demo's own steps end
+  up to 4 cm short, and were dropped on replay for what the demo itself did.
 
 The augmented actions are executed in the sim, so every recorded state has its real image;
 trajectories the sim cannot execute (workspace clipping, collisions) are reported and dropped.
@@ -75,7 +81,8 @@ MAX_CLIP_M = 0.003
 ended on the box's floor (push's closed fingers at the table) is shortened by a millimetre or two
 when it is replayed after a deviation's round trip, and is recorded as executed."""
 MAX_REACH_ERROR_M = 0.01
-"""A step that ends farther than this from its commanded pose was blocked by a collision."""
+"""A step that ends farther than this from its commanded pose was blocked by a collision; a demo's
+own step may end as far from it as it did in the demo, plus this."""
 LOW_TOOL_M = 0.1
 """Below this tool height open fingers sweep through the objects on the table (a cup is 9 cm tall),
 so a deviation there goes upwards: a sideways one knocked a stamp before its grasp, and the demo's
@@ -89,6 +96,8 @@ class AugmentedStep:
     """``diversify``, ``fine`` (the demo's step), ``deviation`` (executed, never recorded), ``recovery``,
     ``rotation``, ``gripper``."""
     segment: int
+    demo_step: int | None = None
+    """The index in the demo of a ``fine`` step."""
 
     @property
     def recorded(self) -> bool:
@@ -158,15 +167,19 @@ def augment(
     rng: random.Random,
     open_and_low: np.ndarray | None = None,
     held_and_low: np.ndarray | None = None,
+    positions: np.ndarray | None = None,
 ) -> list[AugmentedStep]:
     """One augmented trajectory for a demo's (T, 8) actions.
 
     ``open_and_low`` (T,) marks the demo steps before which the fingers are open and the tool is
     below ``LOW_TOOL_M`` (``fingers_open_and_low``); their deviations go upwards. ``held_and_low``
-    marks those before which an object is held that low (``holding_low``); theirs back off.
-    None: no step is.
+    marks those before which an object is held that low (``replay_demo``); theirs back off.
+    None: no step is. ``positions`` (T, 3), the tool's position before each demo step, keeps
+    deviations no nearer the arm's base than the demo came (None: no such limit). A fine step
+    starts where the demo's did: re-walks keep each segment's sum and recoveries undo deviations.
     """
     actions = np.asarray(actions, dtype=np.float64)
+    closest = None if positions is None else float(np.linalg.norm(np.asarray(positions)[:, :2], axis=1).min())
     out: list[AugmentedStep] = []
     for segment, (start, end) in enumerate(segment_bounds(actions)):
         if end - start == 1 and is_gripper_event(actions[start]):
@@ -187,12 +200,13 @@ def augment(
         for t in range(fine_start, end):
             to_waypoint = actions[t:end, :3].sum(axis=0)
             if np.linalg.norm(to_waypoint) > EPSILON_M:
+                reach = None if closest is None else (np.asarray(positions[t], dtype=np.float64), closest)
                 deviation = _deviation(to_waypoint, rng, upward_only=open_and_low is not None and open_and_low[t],
-                                       back_off=held_and_low is not None and held_and_low[t])  # fmt: skip
+                                       back_off=held_and_low is not None and held_and_low[t], reach=reach)  # fmt: skip
                 recovery = -deviation
                 recovery[7] = GRIPPER_KEEP
                 out += [AugmentedStep(deviation, "deviation", segment), AugmentedStep(recovery, "recovery", segment)]
-            out.append(AugmentedStep(actions[t].astype(np.float32), "fine", segment))
+            out.append(AugmentedStep(actions[t].astype(np.float32), "fine", segment, t))
     return out
 
 
@@ -206,28 +220,46 @@ def _turns_before_moving(actions: np.ndarray) -> bool:
 
 
 def _deviation(
-    remaining: np.ndarray, rng: random.Random, upward_only: bool = False, back_off: bool = False
+    remaining: np.ndarray,
+    rng: random.Random,
+    upward_only: bool = False,
+    back_off: bool = False,
+    reach: tuple[np.ndarray, float] | None = None,
 ) -> np.ndarray:
     """A one-axis step that takes the gripper farther from the waypoint (z only ever upwards).
 
     ``upward_only`` keeps it on z, unless no upward step of S leads away: the waypoint is at least
     5 cm above, the fingers are leaving the table, and a sideways step is allowed again.
     ``back_off`` takes it against the largest part of ``remaining``, back along the way it came,
-    unless that is down (a held object being lifted off the table).
+    unless that is down (a held object being lifted off the table). ``reach`` (the tool's
+    position, the demo's closest horizontal distance to the base) refuses steps that end nearer
+    the base, unless every step that leads away would.
     """
+
+    def within_reach(candidate: np.ndarray) -> bool:
+        return reach is None or np.linalg.norm(reach[0][:2] + candidate[:2]) >= reach[1] - EPSILON_M
+
     if back_off:
         axis = int(np.argmax(np.abs(remaining)))
         candidate = _single_axis(axis, -float(np.sign(remaining[axis])) * rng.choice(STEP_SIZES_M))
-        if axis != 2 or candidate[2] > 0:
+        if (axis != 2 or candidate[2] > 0) and within_reach(candidate):
             return candidate
     distance = np.linalg.norm(remaining)
     upward_only = upward_only and any(np.linalg.norm(remaining - (0, 0, size)) > distance for size in STEP_SIZES_M)
-    while True:
+    away = [
+        _single_axis(axis, value)
+        for axis in ((2,) if upward_only else (0, 1, 2))
+        for size in STEP_SIZES_M
+        for value in ((size,) if axis == 2 else (-size, size))
+        if np.linalg.norm(remaining - _single_axis(axis, value)[:3]) > distance
+    ]
+    allowed = [c for c in away if within_reach(c)] or away
+    while True:  # the same draws as before the reach limit wherever it allows the first step drawn
         axis = 2 if upward_only else rng.choice((0, 1, 2))
         size = rng.choice(STEP_SIZES_M)
         value = size if axis == 2 else rng.choice((-size, size))
         candidate = _single_axis(axis, value)
-        if np.linalg.norm(remaining - candidate[:3]) > distance:
+        if any(np.array_equal(candidate, c) for c in allowed):
             return candidate
 
 
@@ -242,16 +274,26 @@ def fingers_open_and_low(steps: list[Step], starts_open: bool) -> np.ndarray:
     return np.array(marks, dtype=bool)
 
 
-def holding_low(env: TabletopEnv, seed: int, actions: np.ndarray) -> np.ndarray:
-    """Per step of a demo replayed in ``env`` from scene ``seed``: whether an object is held and the
-    tool is below ``LOW_TOOL_M`` before it (the recording does not say what the fingers hold)."""
+@dataclass(frozen=True)
+class DemoReplay:
+    """What replaying a demo in the sim tells that its recording does not, per step."""
+
+    held_and_low: np.ndarray
+    """An object is held and the tool is below ``LOW_TOOL_M`` before the step."""
+    reached_errors: np.ndarray
+    """How far (m) the step ended from its commanded pose: near the arm's reach, a demo's own
+    steps end a few centimetres off, as they did when it was recorded."""
+
+
+def replay_demo(env: TabletopEnv, seed: int, actions: np.ndarray) -> DemoReplay:
+    """Replay a demo's actions in ``env`` from scene ``seed``, without rendering."""
     env.render_observations = False
     env.reset(seed=seed)
-    marks = []
+    held, errors = [], []
     for action in actions:
-        marks.append(env.robot.attached is not None and env.robot.tcp_pose()[0][2] < LOW_TOOL_M)
-        env.step(action)
-    return np.array(marks, dtype=bool)
+        held.append(env.robot.attached is not None and env.robot.tcp_pose()[0][2] < LOW_TOOL_M)
+        errors.append(env.step(action)[4]["reached_error"])
+    return DemoReplay(np.array(held, dtype=bool), np.array(errors))
 
 
 def segment_sums(steps: list[AugmentedStep], executed_only: bool = True) -> dict[int, np.ndarray]:
@@ -276,12 +318,18 @@ class ExecutionReport:
 
 
 def execute_in_sim(
-    env: TabletopEnv, seed: int, steps: list[AugmentedStep], writer: EpisodeWriter, rng: random.Random
+    env: TabletopEnv,
+    seed: int,
+    steps: list[AugmentedStep],
+    writer: EpisodeWriter,
+    rng: random.Random,
+    demo_errors: np.ndarray | None = None,
 ) -> ExecutionReport:
     """Replay an augmented trajectory from the demo's initial scene, recording each kept step.
 
-    A failing trajectory may leave steps in ``writer``'s folder; the caller discards it. Only the
-    views before recorded steps are rendered (a deviation's is never stored).
+    ``demo_errors`` (``DemoReplay.reached_errors``) lets a demo's own step end as far off as it did
+    in the demo. A failing trajectory may leave steps in ``writer``'s folder; the caller discards
+    it. Only the views before recorded steps are rendered (a deviation's is never stored).
     """
     try:
         env.render_observations = bool(steps) and steps[0].recorded
@@ -294,7 +342,8 @@ def execute_in_sim(
             observation, _, _, info = step_and_record(env, step.action, image, writer, supervision, "augmented")
             if np.abs(step.action[:3] - info["executed_action"][:3]).max() > MAX_CLIP_M:
                 return ExecutionReport(recorded, False, f"a {step.kind} step left the workspace")
-            if info["reached_error"] > MAX_REACH_ERROR_M:
+            own_error = demo_errors[step.demo_step] if demo_errors is not None and step.demo_step is not None else 0
+            if info["reached_error"] > MAX_REACH_ERROR_M + own_error:
                 return ExecutionReport(recorded, False, f"a {step.kind} step was blocked by a collision")
             recorded += step.recorded
     finally:
@@ -388,7 +437,8 @@ def _augment_demo(
     env.render_observations = False
     env.reset(seed=meta["seed"])
     open_and_low = fingers_open_and_low(demo, starts_open=env.robot.gripper_open)
-    held_and_low = holding_low(env, meta["seed"], actions)
+    replay = replay_demo(env, meta["seed"], actions)
+    positions = np.stack([s.prev_eef_pose[:3] for s in demo])
     counts["demos"] += 1
     for k in range(config.per_demo):
         target = episode_path(config.output, directory.parent.name, episode_index(directory) * config.per_demo + k)
@@ -398,10 +448,10 @@ def _augment_demo(
             continue
         shutil.rmtree(target, ignore_errors=True)
         rng = random.Random(f"{config.seed}/{directory.parent.name}/{directory.name}/{k}")
-        trajectory = augment(actions, rng, open_and_low, held_and_low)
+        trajectory = augment(actions, rng, open_and_low, replay.held_and_low, positions)
         writer = EpisodeWriter(target, {**meta, "source": "augmented", "augments": str(directory), "sta_index": k})
         try:
-            report = execute_in_sim(env, meta["seed"], trajectory, writer, rng)
+            report = execute_in_sim(env, meta["seed"], trajectory, writer, rng, replay.reached_errors)
         except Exception as error:
             shutil.rmtree(target)
             raise RuntimeError(f"STA of {directory} failed ({error}); finished trajectories are kept, "

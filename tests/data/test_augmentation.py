@@ -15,8 +15,8 @@ from lerobot_clip_rt.data.augmentation import (
     augment_demos,
     execute_in_sim,
     fingers_open_and_low,
-    holding_low,
     is_gripper_event,
+    replay_demo,
     segment_bounds,
     segment_sums,
 )
@@ -173,7 +173,7 @@ def test_the_demo_is_replayed_to_find_where_an_object_is_held_low(tmp_path):
     (directory,) = episode_directories(tmp_path)
     demo = read_episode(directory)
     env = TabletopEnv("slide", observation_width=32, observation_height=32, episode_length=10_000)
-    marks = holding_low(env, episode_meta(directory)["seed"], np.stack([s.action for s in demo]))
+    marks = replay_demo(env, episode_meta(directory)["seed"], np.stack([s.action for s in demo])).held_and_low
     closes = [i for i, s in enumerate(demo) if is_gripper_event(s.action) and s.action[7] == 0]
     assert not marks[: closes[0] + 1].any(), "nothing is held until the fingers close on the object"
     assert marks[closes[0] + 1], "the slide starts with the object held at table height"
@@ -202,6 +202,45 @@ def test_a_step_onto_the_workspace_floor_is_kept_unless_the_box_cuts_it_by_more_
     report = execute_in_sim(env, 0, steps, writer, random.Random(0))
     assert (report.failure != "a fine step left the workspace") == kept, report
     assert report.recorded == (2 if kept else 1)
+    env.close()
+
+
+def test_deviations_come_no_nearer_the_arms_base_than_the_demo():
+    """A demo along y at 40 cm from the base: without its positions some deviations end nearer the
+    base (where the arm folds), with them none does."""
+    along_y = np.array([[0, 0.05, 0, 0, 0, 0, 0, -1]] * 4, dtype=np.float32)
+    positions = np.array([[0.4, 0.05 * t, 0.25] for t in range(4)])
+    closest = np.linalg.norm(positions[:, :2], axis=1).min()
+
+    def distances_to_base(steps: list[AugmentedStep]) -> list[float]:
+        """Where each deviation ends: made where the demo's step that follows its recovery starts."""
+        return [
+            float(np.linalg.norm(positions[fine.demo_step][:2] + deviation.action[:2]))
+            for deviation, fine in zip(steps, steps[2:], strict=False)
+            if deviation.kind == "deviation"
+        ]
+
+    free = [d for seed in range(30) for d in distances_to_base(augment(along_y, random.Random(seed)))]
+    limited = [d for seed in range(30)
+               for d in distances_to_base(augment(along_y, random.Random(seed), positions=positions))]  # fmt: skip
+    assert min(free) < closest - 0.005 and min(limited) >= closest - 1e-6 and len(limited) == len(free)
+
+
+@pytest.mark.parametrize("with_the_demos_errors", [True, False])
+def test_a_demo_step_may_end_as_far_off_as_it_did_in_the_demo(tmp_path, with_the_demos_errors):
+    """With the tool turned level, the arm cannot bring it 20 cm nearer the base: the step ends
+    7 cm short. Replayed by STA, the demo's own step is kept when it ends no farther off than it
+    did in the demo (plus 1 cm), and counts as blocked without that record."""
+    env = TabletopEnv("push", observation_width=32, observation_height=32, distractors=0)
+    demo = np.array([[0, 0, 0, 0, -1.571, 0, 0, -1], [-0.2, 0, 0, 0, 0, 0, 0, -1]], dtype=np.float32)
+    replay = replay_demo(env, 0, demo)
+    assert replay.reached_errors[1] > 0.03 and replay.reached_errors[0] < 0.01
+    steps = [AugmentedStep(action, "fine", 0, t) for t, action in enumerate(demo)]
+    writer = EpisodeWriter(tmp_path / "episode", {"task": "push", "seed": 0})
+    errors = replay.reached_errors if with_the_demos_errors else None
+    report = execute_in_sim(env, 0, steps, writer, random.Random(0), errors)
+    blocked = report.failure == "a fine step was blocked by a collision"
+    assert blocked != with_the_demos_errors and report.recorded == (2 if with_the_demos_errors else 1), report
     env.close()
 
 
