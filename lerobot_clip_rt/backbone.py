@@ -317,7 +317,7 @@ class InstructionFilm(nn.Module):
     embedding depend on which object the instruction names. The generator starts at zero, so a
     model starts as the paper's and a pretrained backbone's embeddings are unchanged at step 0.
     Its input is standardised per dimension (batch statistics in training, running ones after):
-    instructions that differ in one word embed at cosine 0.95-0.999, and without it the
+    instructions that differ in one word embed at cosine 0.95-1.000, and without it the
     generator could not tell them apart, nor pass the text tower a gradient to separate them.
     Stages: a ModifiedResNet's four residual stages; four evenly spaced ViT blocks.
     """
