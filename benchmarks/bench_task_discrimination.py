@@ -25,17 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_clip_rt.data.teleop import TeleopConfig, collect
-from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
+from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes, random_primitive
 from lerobot_clip_rt.envs.tasks import TASKS
 from lerobot_clip_rt.pipeline import EVAL_SEED
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
 TRANSLATIONS = 24
 """The lookup table's first 24 primitives move the arm along x, y or z."""
-
-
-def random_primitive(rng: random.Random) -> Callable[..., np.ndarray]:
-    return lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))]
 
 
 def wanderer(rng: random.Random) -> Callable[..., np.ndarray]:

@@ -38,11 +38,10 @@ from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
 from lerobot_clip_rt.data.augmentation import AugmentConfig, augment_demos
 from lerobot_clip_rt.data.episodes import episode_directories, episode_index, episode_path, task_folder
-from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
+from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes, random_primitive
 from lerobot_clip_rt.envs.tasks import expand_task_sets
 from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.pipeline import EVAL_SEED, Stages, cli_path, run_cli, teleop_stage, train_stage
-from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
 METHODS = ("clip_rt", "passive", "action", "zero", "clip_rt_plus", "film")
 EVAL_VIDEO_SIZE = 128
@@ -226,11 +225,9 @@ def _random_baseline(stages: Stages, task: str, config: DemoConfig) -> float:
         size = config.image_size
         env = TabletopEnv(task, observation_width=size, observation_height=size, distractors=config.distractors,
                           render_observations=False)  # fmt: skip
-        rng = random.Random(config.seed)
         successes = count_successes(
-            env, lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))], config.eval_episodes,
-            EVAL_SEED + config.seed,
-        )  # fmt: skip
+            env, random_primitive(random.Random(config.seed)), config.eval_episodes, EVAL_SEED + config.seed
+        )
         env.close()
         (folder / "success.txt").write_text(f"{100.0 * successes / config.eval_episodes}\n")
 

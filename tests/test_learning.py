@@ -15,7 +15,7 @@ import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 
 from lerobot_clip_rt.data.operator import ScriptedFrames, scripted_frames
-from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
+from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes, random_primitive
 from lerobot_clip_rt.policies.clip_rt import ClipRTConfig, ClipRTPolicy
 from lerobot_clip_rt.policies.clip_rt.processor_clip_rt import make_clip_rt_pre_post_processors
 from lerobot_clip_rt.policies.clip_rt_plus import ClipRTPlusConfig, ClipRTPlusPolicy
@@ -83,9 +83,8 @@ def trained() -> Iterator[Trained]:
         IMAGE_KEY: images[index], "task": [frames.instructions[i] for i in index],
         "action": torch.as_tensor(LOOKUP_TABLE[ids[index]]), "index": index,
     })  # fmt: skip
-    rng = random.Random(0)
     env.render_observations = False  # random primitives ignore the image
-    chance = count_successes(env, lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))], EPISODES, EVAL_SEED)
+    chance = count_successes(env, random_primitive(random.Random(0)), EPISODES, EVAL_SEED)
     env.render_observations = True
     yield Trained(env, frames, images, preprocess, policy, chance)
     env.close()

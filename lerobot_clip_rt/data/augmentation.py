@@ -278,6 +278,8 @@ def fingers_open_and_low(steps: list[Step], starts_open: bool) -> np.ndarray:
 class DemoReplay:
     """What replaying a demo in the sim tells that its recording does not, per step."""
 
+    starts_open: bool
+    """The fingers are open at reset (some tasks start holding an object)."""
     held_and_low: np.ndarray
     """An object is held and the tool is below ``LOW_TOOL_M`` before the step."""
     reached_errors: np.ndarray
@@ -289,11 +291,12 @@ def replay_demo(env: TabletopEnv, seed: int, actions: np.ndarray) -> DemoReplay:
     """Replay a demo's actions in ``env`` from scene ``seed``, without rendering."""
     env.render_observations = False
     env.reset(seed=seed)
+    starts_open = env.robot.gripper_open
     held, errors = [], []
     for action in actions:
         held.append(env.robot.attached is not None and env.robot.tcp_pose()[0][2] < LOW_TOOL_M)
         errors.append(env.step(action)[4]["reached_error"])
-    return DemoReplay(np.array(held, dtype=bool), np.array(errors))
+    return DemoReplay(starts_open, np.array(held, dtype=bool), np.array(errors))
 
 
 def segment_sums(steps: list[AugmentedStep], executed_only: bool = True) -> dict[int, np.ndarray]:
@@ -434,10 +437,8 @@ def _augment_demo(
             task, observation_width=size, observation_height=size, episode_length=10_000, distractors=distractors
         )
     env = envs[task, distractors]
-    env.render_observations = False
-    env.reset(seed=meta["seed"])
-    open_and_low = fingers_open_and_low(demo, starts_open=env.robot.gripper_open)
     replay = replay_demo(env, meta["seed"], actions)
+    open_and_low = fingers_open_and_low(demo, starts_open=replay.starts_open)
     positions = np.stack([s.prev_eef_pose[:3] for s in demo])
     counts["demos"] += 1
     for k in range(config.per_demo):

@@ -11,6 +11,7 @@ gripper state (1 open, 0 closed).
 
 from __future__ import annotations
 
+import random
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -22,6 +23,7 @@ from scipy.spatial.transform import Rotation
 from lerobot_clip_rt.envs.robot import HOME_ROTATION, TabletopRobot
 from lerobot_clip_rt.envs.scene import STATE_DIM
 from lerobot_clip_rt.envs.tasks import KIND_OF, REST_HEIGHT, TASKS, Episode
+from lerobot_clip_rt.vocabulary import LOOKUP_TABLE
 
 ACTION_LOW = np.array([-0.2, -0.2, -0.2, -1.5708, -1.5708, -1.5708, -1.5708, -1.0], dtype=np.float32)
 ACTION_HIGH = np.array([0.2, 0.2, 0.2, 1.5708, 1.5708, 1.5708, 1.5708, 1.0], dtype=np.float32)
@@ -162,6 +164,12 @@ class TabletopEnv(gym.Env):
             "reached_error": reached_error,
             "grasped": self.robot.attached or "",
         }
+
+
+def random_primitive(rng: random.Random) -> Callable[..., np.ndarray]:
+    """The chance baseline: ``act`` for ``count_successes`` that draws a lookup-table action
+    uniformly at every step, whatever it sees."""
+    return lambda *_: LOOKUP_TABLE[rng.randrange(len(LOOKUP_TABLE))]
 
 
 def count_successes(

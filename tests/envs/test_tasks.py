@@ -12,7 +12,7 @@ from lerobot_clip_rt.data.operator import ScriptedOperator
 from lerobot_clip_rt.data.teleop import TeleopConfig
 from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.demo import DemoConfig
-from lerobot_clip_rt.envs.scene import BOARD_HALF, ERASER_HALF, STAMP_HALF, TISSUE_HALF
+from lerobot_clip_rt.envs.scene import BOARD_HALF, CUP_HALF_HEIGHT, ERASER_HALF, STAMP_HALF, TISSUE_HALF
 from lerobot_clip_rt.envs.tabletop import TabletopEnv
 from lerobot_clip_rt.envs.tasks import TASK_SETS, TASKS, UPSIDE_DOWN_WXYZ
 from lerobot_clip_rt.errors import ConfigError
@@ -181,7 +181,7 @@ def test_a_cabinet_door_knocked_open_without_holding_its_handle_does_not_count()
 def test_knock_over_counts_a_cup_tipped_out_of_the_hand_not_one_pushed_over():
     env, _ = _seed_with("knock_over", lambda env: True)
     cup = env.robot.body_pose(env.episode.target)[0]
-    top = cup[2] + 0.045
+    top = cup[2] + CUP_HALF_HEIGHT
     env.step(np.array([0, 0, 0, 0, 0, 0, 0, GRIPPER_CLOSE]))
     _go(env, cup + np.array([-0.075, 0, 0.15]))
     _go(env, np.array([cup[0] - 0.075, cup[1], top - 0.025]))
