@@ -1,7 +1,7 @@
 """CLIP-RT+'s regression recipe on exact state instead of images: an upper bound for its features.
 
-The scripted operator's demos of one task are recorded with the sim's privileged state (tool
-position, gripper, the target's position and offset, whether it is held) instead of images. A
+The scripted operator's demos of one task are recorded with the sim's privileged state (the tool,
+the target's pose and offset, the task's goal and offset, whether it is held) instead of images. A
 small MLP maps that state to the same targets CLIP-RT+ regresses (8-step chunks of the recorded
 actions, the gripper as its state; ``--loss l1`` or ``mse``), or classifies the recorded primitive
 as CLIP-RT does (``--loss ce``, the lookup table's action executed). Each is rolled out closed
@@ -30,6 +30,7 @@ from lerobot_clip_rt.data.operator import ScriptedOperator
 from lerobot_clip_rt.data.session import run_episode
 from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
+from lerobot_clip_rt.envs.tasks.novel import stamp_spot
 from lerobot_clip_rt.pipeline import EVAL_SEED
 from lerobot_clip_rt.vocabulary import NO_MOTION, MotionVocabulary, gripper_commands_to_states
 
@@ -37,11 +38,27 @@ GRIPPER = 7
 """Index of the gripper command in the 8D action and of the gripper state in the features."""
 
 
+def task_goal(env: TabletopEnv) -> np.ndarray:
+    """Where the task asks the target to go (x, y, z): the print's spot for stamp, the middle and
+    both ends of the doodle still on the board for erase_whiteboard, else the reference object
+    (zeros for tasks without one)."""
+    episode = env.episode
+    if env.task.name == "stamp":
+        return np.array([*stamp_spot(env), 0.0])
+    if env.task.name == "erase_whiteboard":
+        erased = episode.progress["erased"]
+        dots = episode.progress["dots"][~erased] if not erased.all() else episode.progress["dots"]
+        return np.array([dots[:, 0].mean(), dots[:, 1].min(), dots[:, 1].max()])
+    return env.robot.body_pose(episode.reference)[0] if episode.reference else np.zeros(3)
+
+
 def privileged_state(env: TabletopEnv) -> np.ndarray:
-    """Tool position, gripper (1 open), target position, target minus tool, held (1 or 0)."""
-    state, target = env.state(), env.robot.body_pose(env.episode.target)[0]
-    held = float(env.robot.attached is not None)
-    return np.concatenate([state[:3], state[6:7], target, target - state[:3], [held]]).astype(np.float32)
+    """The tool (position, rotation, gripper 1 open), the target's position, its up axis and its
+    offset from the tool, the task's goal and its offset from the tool, held (1 or 0)."""
+    state, (target, rotation) = env.state(), env.robot.body_pose(env.episode.target)
+    goal, held = task_goal(env), float(env.robot.attached is not None)
+    return np.concatenate([state, target, rotation[:, 2], target - state[:3], goal, goal - state[:3],
+                           [held]]).astype(np.float32)  # fmt: skip
 
 
 class _StateRecorder:
@@ -92,7 +109,7 @@ def train_and_roll_out(env: TabletopEnv, recorded: _StateRecorder, loss: str, ch
     torch.manual_seed(seed)
     vocabulary = MotionVocabulary.default()
     states, actions = np.stack(recorded.states), np.stack(recorded.actions)
-    mean, std = states.mean(0), states.std(0) + 1e-6
+    mean, std = states.mean(0), states.std(0) + 1e-2  # features constant up to numerical noise stay near 0
     targets, padded = chunk_targets(actions, np.array(recorded.demos), chunk)
     scale = np.abs(targets).reshape(-1, 8).max(0) + 1e-6  # every dimension to [-1, 1], as MIN_MAX would
     inputs = torch.from_numpy((states - mean) / std)

@@ -125,7 +125,7 @@ def _press_to_open(env: TabletopEnv, lid: str) -> Iterator[Reach | Gripper]:
     yield Reach(lambda: np.array([*env.robot.tcp_pose()[0][:2], front[2] + 0.15]))
 
 
-def _stamp_spot(env: TabletopEnv) -> np.ndarray:
+def stamp_spot(env: TabletopEnv) -> np.ndarray:
     """Where the stamp task asks for a print: on the plate, at the midpoint, or 7 cm beside the object
     on the side farthest from the other objects."""
     progress, reference = env.episode.progress, body_position(env, env.episode.reference)[:2]
@@ -141,10 +141,10 @@ def _stamp_spot(env: TabletopEnv) -> np.ndarray:
 def _stamp(env: TabletopEnv) -> Iterator[Reach | Gripper]:
     """Pick the stamp up, bring it over the spot, press its face onto the surface there, lift."""
     yield from pick_up(env, "stamp")
-    yield Reach(lambda: np.array([*_stamp_spot(env), SAFE_HEIGHT]))
+    yield Reach(lambda: np.array([*stamp_spot(env), SAFE_HEIGHT]))
 
     def pressed() -> np.ndarray:
-        spot = _stamp_spot(env)
+        spot = stamp_spot(env)
         surface = env.task.surface_height(env.robot, env.episode, spot)
         return np.array([*spot, surface + tcp_above_bottom(env, "stamp") - 0.002])
 
