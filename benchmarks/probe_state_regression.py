@@ -30,7 +30,7 @@ from lerobot_clip_rt.data.operator import ScriptedOperator
 from lerobot_clip_rt.data.session import run_episode
 from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
-from lerobot_clip_rt.envs.tasks.novel import stamp_spot
+from lerobot_clip_rt.envs.tasks.novel import doodle_left, stamp_spot
 from lerobot_clip_rt.pipeline import EVAL_SEED
 from lerobot_clip_rt.vocabulary import NO_MOTION, MotionVocabulary, gripper_commands_to_states
 
@@ -46,8 +46,7 @@ def task_goal(env: TabletopEnv) -> np.ndarray:
     if env.task.name == "stamp":
         return np.array([*stamp_spot(env), 0.0])
     if env.task.name == "erase_whiteboard":
-        erased = episode.progress["erased"]
-        dots = episode.progress["dots"][~erased] if not erased.all() else episode.progress["dots"]
+        dots = doodle_left(episode)
         return np.array([dots[:, 0].mean(), dots[:, 1].min(), dots[:, 1].max()])
     return env.robot.body_pose(episode.reference)[0] if episode.reference else np.zeros(3)
 

@@ -204,16 +204,18 @@ def _draw_line(env: TabletopEnv) -> Iterator[Reach | Gripper]:
     yield lift(env)
 
 
+def doodle_left(episode: Episode) -> np.ndarray:
+    """The erase task's ink dots (N, 2) not yet wiped off; all of them once every one is."""
+    progress = episode.progress
+    return progress["dots"][~progress["erased"]] if not progress["erased"].all() else progress["dots"]
+
+
 def _erase(env: TabletopEnv) -> Iterator[Reach | Gripper]:
     """Pick the eraser up, put it on the board at one end of the doodle and wipe along it to the other."""
     yield from pick_up(env, "eraser")
-    progress = env.episode.progress
-
-    def remaining() -> np.ndarray:
-        return progress["dots"][~progress["erased"]] if not progress["erased"].all() else progress["dots"]
 
     def end_of_doodle(first: bool) -> np.ndarray:
-        dots = remaining()
+        dots = doodle_left(env.episode)
         y = dots[:, 1].min() - 0.02 if first else dots[:, 1].max() + 0.02
         return np.array([(dots[:, 0].min() + dots[:, 0].max()) / 2, y])
 
