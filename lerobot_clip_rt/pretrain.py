@@ -22,7 +22,7 @@ from pathlib import Path
 
 from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.converters.teleop import TeleopConvertConfig, convert
-from lerobot_clip_rt.envs.tasks import TASKS
+from lerobot_clip_rt.envs.tasks import TASK_SETS, TASKS, expand_task_sets
 from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.pipeline import Stages, teleop_stage, train_stage
 
@@ -32,7 +32,8 @@ class PretrainConfig:
     # Every stage's output: teleop, dataset, train; the checkpoint is
     # train/pretrain/run/checkpoints/last/pretrained_model.
     output: Path = Path("outputs/pretrain_sim")
-    # Tabletop tasks left out of pretraining (the few-shot experiment fine-tunes on them).
+    # Tabletop tasks or task sets (``novel``) left out of pretraining; the few-shot and set
+    # experiments fine-tune on them. ``novel`` is the paper's split: OXE holds the Common tasks.
     held_out: list[str] = field(default_factory=lambda: ["knock_over"])
     # Scripted language-teleop demos per pretraining task.
     demos_per_task: int = 60
@@ -53,9 +54,11 @@ class PretrainConfig:
     workers: int = field(default_factory=lambda: os.cpu_count() or 1)
 
     def __post_init__(self) -> None:
+        self.held_out = expand_task_sets(self.held_out)
         unknown = [task for task in self.held_out if task not in TASKS]
         if unknown:
-            raise ConfigError(f"unknown held-out tasks {unknown}; the tasks are {', '.join(TASKS)}")
+            sets = ", ".join(TASK_SETS)
+            raise ConfigError(f"unknown held-out tasks {unknown}; the tasks are {', '.join(TASKS)}; the sets {sets}")
 
     @property
     def tasks(self) -> list[str]:

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from lerobot_clip_rt.demo import DemoConfig, run_demo
-from lerobot_clip_rt.envs.tasks import TASKS
+from lerobot_clip_rt.envs.tasks import TASK_SETS
 from lerobot_clip_rt.pretrain import PretrainConfig, pretrain
 
 pytestmark = pytest.mark.slow  # end to end: collection, STA, conversion, lerobot-train, lerobot-eval
@@ -73,7 +73,7 @@ def test_sim_pretraining_feeds_zero_and_few_shot_fine_tuning(tmp_path):
     pretrain_config.update(batch_size=4, log_freq=1, save_freq=2)
     pretrain_config["policy"]["optimizer_lr"] = 0.002
     (tmp_path / "pretrain.json").write_text(json.dumps(pretrain_config))
-    held_out = [task for task in TASKS if task not in ("point", "pick")]
+    held_out = ["novel", *(task for task in TASK_SETS["common"] if task not in ("point", "pick"))]  # a set name too
     checkpoint = pretrain(PretrainConfig(output=tmp_path / "pretrain", held_out=held_out, demos_per_task=1,
                                          steps=2, train_config=tmp_path / "pretrain.json"))  # fmt: skip
     dataset = json.loads((tmp_path / "pretrain/dataset/lerobot/meta/info.json").read_text())
