@@ -94,14 +94,16 @@ def train_stage(
     With ``init_from`` the run fine-tunes that checkpoint (``--policy.path``). LeRobot then takes
     the policy settings from the checkpoint, so the train config's policy section is passed on
     the command line (the optimiser and schedule of this run, not of the pretraining run).
-    ``steps`` None takes the train config's.
+    ``steps`` None takes the train config's; other steps stretch its cosine schedule to end with
+    the run, as every shipped config's does, so that runs of different lengths compare fairly.
     """
     train_settings = json.loads(train_config.read_text())
     steps = steps or train_settings["steps"]
-    policy: list[str] = []
+    schedule = {"scheduler_decay_steps": steps} if "scheduler_decay_steps" in train_settings["policy"] else {}
+    policy = [f"--policy.{k}={v}" for k, v in schedule.items()]
     if init_from is not None:
         own = ("type", "clip_model", "clip_pretrained")
-        kept = {k: v for k, v in train_settings["policy"].items() if k not in own}
+        kept = {k: v for k, v in train_settings["policy"].items() if k not in own} | schedule
         policy = [f"--policy.path={init_from}", *(f"--policy.{k}={_cli_value(v)}" for k, v in kept.items())]
 
     def work(folder: Path) -> None:

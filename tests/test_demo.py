@@ -78,7 +78,9 @@ def test_sim_pretraining_feeds_zero_and_few_shot_fine_tuning(tmp_path):
                                          steps=2, train_config=tmp_path / "pretrain.json"))  # fmt: skip
     dataset = json.loads((tmp_path / "pretrain/dataset/lerobot/meta/info.json").read_text())
     assert dataset["total_episodes"] == 2  # one demo of each pretraining task
-    assert json.loads((checkpoint / "config.json").read_text())["optimizer_lr"] == 0.002
+    pretrained = json.loads((checkpoint / "config.json").read_text())
+    # The cosine schedule ends with the run (--steps), not at the config's 3,000 steps.
+    assert (pretrained["optimizer_lr"], pretrained["scheduler_decay_steps"]) == (0.002, 2)
 
     config = DemoConfig(
         output=tmp_path / "demo", tasks=["knock_over"], demos_per_task=2, sta_per_demo=1, steps=1, eval_episodes=1,
@@ -89,4 +91,6 @@ def test_sim_pretraining_feeds_zero_and_few_shot_fine_tuning(tmp_path):
     run = tmp_path / "demo/train/clip_rt_1shot/run/checkpoints/last/pretrained_model"
     assert json.loads((run / "train_config.json").read_text())["policy"]["pretrained_path"] == str(checkpoint)
     # The fine-tuning run uses the demo's optimiser settings, not the pretraining run's.
-    assert json.loads((run / "config.json").read_text())["optimizer_lr"] == train_config["policy"]["optimizer_lr"]
+    fine_tuned = json.loads((run / "config.json").read_text())
+    lr = train_config["policy"]["optimizer_lr"]
+    assert (fine_tuned["optimizer_lr"], fine_tuned["scheduler_decay_steps"]) == (lr, 1)
