@@ -66,7 +66,8 @@ class DemoConfig:
     methods: list[str] = field(default_factory=lambda: ["clip_rt"])
     # Extra CLIP-RT runs with only this many demos per task (and their STA), e.g. [1, 5].
     few_shot: list[int] = field(default_factory=list)
-    # Also train one CLIP-RT policy per task and evaluate it on its own task.
+    # Also train one CLIP-RT policy per task and evaluate it on its own task. Each gets an equal
+    # share of the steps, so that together they cost what one multi-task policy does.
     single_task: bool = False
     # lerobot-train JSON config (policy, optimiser, steps, batch).
     train_config: Path = CONFIG_DIR / "demo_tabletop.json"
@@ -155,20 +156,23 @@ def run_demo(config: DemoConfig) -> dict:
         view = stages.run(f"fewshot_{shots}", subset_work, title=f"few-shot view, {shots} demos per task")
         runs[f"clip_rt_{shots}shot"] = (dataset(f"fewshot_{shots}", [view / "teleop", view / "sta"]), {})
 
-    def train(name: str, data: Path, overrides: dict | None = None) -> Path:
+    def train(name: str, data: Path, overrides: dict | None = None, steps: int | None = config.steps) -> Path:
         if name == "clip_rt_plus":  # as in the paper, CLIP-RT+ is a trained CLIP-RT plus the decoder
             clip_rt = train("clip_rt", full)
-            return train_stage(stages, name, data, config.plus_train_config, config.steps, config.seed,
+            return train_stage(stages, name, data, config.plus_train_config, steps, config.seed,
                                overrides={"policy.clip_pretrained": clip_rt}, title="4/6 lerobot-train")  # fmt: skip
-        return train_stage(stages, name, data, config.train_config, config.steps, config.seed, config.pretrained,
+        return train_stage(stages, name, data, config.train_config, steps, config.seed, config.pretrained,
                            overrides, title="4/6 lerobot-train")  # fmt: skip
 
     checkpoints: dict[str, Path | None] = {}
     for name, (data, overrides) in runs.items():
         checkpoints[name] = config.pretrained if data is None else train(name, data, overrides)
     if config.single_task:
+        steps = config.steps or json.loads(config.train_config.read_text())["steps"]
+        share = max(1, steps // len(config.tasks))  # equal compute: the policies share one policy's steps
         for task in config.tasks:
-            checkpoints[f"single_{task}"] = train(f"single_{task}", dataset(f"single_{task}", [teleop, sta], [task]))
+            data = dataset(f"single_{task}", [teleop, sta], [task])
+            checkpoints[f"single_{task}"] = train(f"single_{task}", data, steps=share)
 
     # Every evaluation is a single-threaded rollout: run config.workers of them at once. The
     # random baseline runs in this process's threads, so it goes last: two of its jobs at once

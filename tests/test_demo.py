@@ -65,6 +65,23 @@ def test_demo_ablation_flags_run_on_the_same_data(tmp_path):
     assert (plus["type"], plus["chunk_size"], plus["n_action_steps"]) == ("clip_rt_plus", 8, 1)
 
 
+def test_single_task_policies_share_the_multi_task_policys_steps(tmp_path):
+    train_config = json.loads((CONFIGS / "demo_tabletop.json").read_text())
+    train_config.update(batch_size=4, log_freq=1, save_freq=1)
+    (tmp_path / "train.json").write_text(json.dumps(train_config))
+    config = DemoConfig(
+        output=tmp_path / "demo", tasks=["point", "pick"], demos_per_task=1, sta_per_demo=1, steps=2, eval_episodes=1,
+        methods=[], single_task=True, train_config=tmp_path / "train.json",
+    )  # fmt: skip
+    results = run_demo(config)
+    assert set(results["clip_rt_single"]) == {"point", "pick"}
+    for task in ("point", "pick"):
+        run = json.loads(
+            (tmp_path / f"demo/train/single_{task}/run/checkpoints/last/pretrained_model/train_config.json").read_text()
+        )
+        assert (run["steps"], run["policy"]["scheduler_decay_steps"]) == (1, 1)  # 2 steps over 2 tasks
+
+
 def test_sim_pretraining_feeds_zero_and_few_shot_fine_tuning(tmp_path):
     train_config = json.loads((CONFIGS / "demo_tabletop.json").read_text())
     train_config.update(batch_size=4, log_freq=1, save_freq=1)
