@@ -99,12 +99,13 @@ def train_stage(
     """
     train_settings = json.loads(train_config.read_text())
     steps = steps or train_settings["steps"]
-    schedule = {"scheduler_decay_steps": steps} if "scheduler_decay_steps" in train_settings["policy"] else {}
-    policy = [f"--policy.{k}={v}" for k, v in schedule.items()]
+    settings = {"scheduler_decay_steps": steps} if "scheduler_decay_steps" in train_settings["policy"] else {}
+    source: list[str] = []
     if init_from is not None:
         own = ("type", "clip_model", "clip_pretrained")
-        kept = {k: v for k, v in train_settings["policy"].items() if k not in own} | schedule
-        policy = [f"--policy.path={init_from}", *(f"--policy.{k}={_cli_value(v)}" for k, v in kept.items())]
+        settings = {k: v for k, v in train_settings["policy"].items() if k not in own} | settings
+        source = [f"--policy.path={init_from}"]
+    policy = [*source, *(f"--policy.{k}={_cli_value(v)}" for k, v in settings.items())]
 
     def work(folder: Path) -> None:
         command = [
