@@ -51,19 +51,25 @@ def ensure_libero_init_states() -> Path | None:
         target = INIT_STATES_CACHE / source.parent.name / source.name.removesuffix(".npz")
         if not target.is_file():
             target.parent.mkdir(parents=True, exist_ok=True)
-            partial = target.with_suffix(".partial")
+            partial = _partial(target)
             with np.load(source) as archive:
                 torch.save(archive["states"], partial)
             partial.replace(target)
     config["init_states"] = str(INIT_STATES_CACHE)
     config_file.parent.mkdir(parents=True, exist_ok=True)
-    partial = config_file.with_suffix(".partial")
+    partial = _partial(config_file)
     partial.write_text(yaml.safe_dump(config))
     partial.replace(config_file)
     logging.info(
         "LIBERO: %d init-state files exported to %s, registered in %s", len(sources), INIT_STATES_CACHE, config_file
     )
     return INIT_STATES_CACHE
+
+
+def _partial(target: Path) -> Path:
+    """A file of this process's own to write ``target`` to, then move into place: collectors and
+    evaluations started side by side on a new machine all export the same files at once."""
+    return target.with_name(f"{target.name}.{os.getpid()}.partial")
 
 
 LEROBOT_LIBERO_MODULE = "lerobot.envs.libero"

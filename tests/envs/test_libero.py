@@ -292,6 +292,20 @@ def test_offline_libero_is_prepared_when_lerobot_first_makes_a_libero_env_not_at
     assert exported and f"init_states: {exported[0].parent.parent}" in config.read_text()
 
 
+@pytest.mark.slow  # LIBERO
+@has_libero
+def test_processes_started_side_by_side_on_a_new_machine_all_export_the_init_states(tmp_path):
+    """make bench-libero starts its scripted collectors two at a time, each exporting on first use."""
+    env = {**os.environ, "LIBERO_CONFIG_PATH": str(tmp_path / "config"), "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    code = "from lerobot_clip_rt.envs.libero_setup import ensure_libero_init_states; ensure_libero_init_states()"
+    command = [sys.executable, "-c", code]
+    runs = [subprocess.Popen(command, env=env, stderr=subprocess.PIPE, text=True) for _ in range(3)]
+    errors = [run.communicate(timeout=300)[1] for run in runs]
+    assert [run.returncode for run in runs] == [0, 0, 0], errors
+    assert not list((tmp_path / "cache").glob("**/*.partial"))
+    assert (tmp_path / "config" / "config.yaml").is_file()
+
+
 @pytest.mark.slow  # lerobot-train and lerobot-eval, once per suite
 @has_libero
 @pytest.mark.parametrize("suite", ["libero_spatial", "libero_object", "libero_goal", "libero_10"])
