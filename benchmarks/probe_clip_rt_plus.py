@@ -41,24 +41,21 @@ from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
 from lerobot_clip_rt.pipeline import EVAL_SEED
 from lerobot_clip_rt.policies.clip_rt_plus.modeling_clip_rt_plus import ClipRTPlusPolicy
 from lerobot_clip_rt.policies.common.processor_clip_backbone import clip_image_step
-from lerobot_clip_rt.supervision import IMAGE_KEY, TASK_KEY
+from lerobot_clip_rt.supervision import IMAGE_KEY, TASK_KEY, ActionChunkTable
 
 
 def load_frames(root: Path, chunk_size: int) -> dict:
     """uint8 images, instructions, states, action chunks and their padding masks of every frame."""
-    meta = LeRobotDataset("local/probe", root=root).meta
-    dataset = LeRobotDataset("local/probe", root=root,
-                             delta_timestamps={"action": [i / meta.fps for i in range(chunk_size)]})  # fmt: skip
-    images, tasks, states, actions, pads = [], [], [], [], []
+    dataset = LeRobotDataset("local/probe", root=root)
+    actions, pads = ActionChunkTable.from_dataset_root(root, chunk_size).lookup(torch.arange(len(dataset)))
+    images, tasks, states = [], [], []
     for i in tqdm(range(len(dataset)), desc="frames"):
         item = dataset[i]
         images.append((item[IMAGE_KEY] * 255).round().to(torch.uint8))
         tasks.append(item[TASK_KEY])
         states.append(item[OBS_STATE])
-        actions.append(item[ACTION])
-        pads.append(item["action_is_pad"])
     return {"images": torch.stack(images), "tasks": tasks, "states": torch.stack(states),
-            "actions": torch.stack(actions), "pads": torch.stack(pads)}  # fmt: skip
+            "actions": actions, "pads": pads}  # fmt: skip
 
 
 def main() -> None:

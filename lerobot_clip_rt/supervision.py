@@ -12,7 +12,8 @@ so a policy never looks an id up in the wrong table.
 
 LeRobot's preprocessor drops dataset columns that are not ``observation.*`` or ``action``
 before the policy sees a batch, but it keeps the global frame ``index``. The policy therefore
-reads these columns once from the dataset's parquet files and looks them up by ``index``.
+reads these columns once from the dataset's parquet files and looks them up by ``index``; so
+does CLIP-RT+ with the action chunks it regresses (``ActionChunkTable``).
 """
 
 from __future__ import annotations
@@ -21,9 +22,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
-from lerobot.utils.constants import OBS_IMAGES
+import torch
+from lerobot.utils.constants import ACTION, OBS_IMAGES
+from torch import Tensor
 
 from lerobot_clip_rt.vocabulary import NO_MOTION, MotionVocabulary
 
@@ -31,6 +35,8 @@ TASK_KEY = "task"
 """The instruction column and batch key (LeRobot's datasets, envs and policies use the literal)."""
 IMAGE_KEY = f"{OBS_IMAGES}.image"
 """The camera key of the project's datasets and env (and of LeRobot's LIBERO env's main camera)."""
+INDEX = "index"
+"""The global frame index LeRobot keeps in every training batch (the tables' key)."""
 SUPERVISION_KEY = "supervision"
 MOTION_ID_KEY = "motion_id"
 VOCABULARY_FILE = "clip_rt_vocabulary.json"
@@ -82,3 +88,54 @@ class SupervisionTable:
                 f"frame index {int(index.max())} is outside the supervision table ({len(self.texts)} frames)"
             )
         return list(self.texts[index]), self.motion_ids[index]
+
+
+@dataclass(frozen=True)
+class ActionChunkTable:
+    """Every frame's next ``chunk_size`` actions within its episode, indexed by the global frame ``index``.
+
+    CLIP-RT+ regresses these chunks. LeRobot can load them through ``delta_timestamps``, but on a
+    dataset that stores its images in the parquet files, the ``datasets`` library decodes every
+    column of the queried rows (the images of all 8 rows) to return the action column: 48 ms a
+    LIBERO frame against 3.7 ms without the chunk. The action column alone fits in memory, so the
+    policy reads it once. Steps past the episode's end repeat its last action and are flagged in
+    ``is_pad``, as LeRobot pads them.
+    """
+
+    actions: Tensor
+    """(frames, action_dim), in global index order."""
+    later: Tensor
+    """(frames, chunk_size) row of each chunk step, clamped to the episode's last frame."""
+    is_pad: Tensor
+
+    @classmethod
+    def from_columns(cls, actions: np.ndarray, episodes: np.ndarray, chunk_size: int) -> ActionChunkTable:
+        """From the action and episode_index columns of frames 0..N-1 (stored episode after episode)."""
+        ahead = np.arange(len(episodes))[:, None] + np.arange(chunk_size)
+        later = np.minimum(ahead, len(episodes) - 1)
+        is_pad = (ahead != later) | (episodes[later] != episodes[:, None])
+        for step in range(1, chunk_size):  # a padded step repeats the episode's last frame
+            later[:, step] = np.where(is_pad[:, step], later[:, step - 1], later[:, step])
+        return cls(torch.as_tensor(actions, dtype=torch.float32), torch.from_numpy(later), torch.from_numpy(is_pad))
+
+    @classmethod
+    def from_dataset_root(cls, root: str | Path, chunk_size: int) -> ActionChunkTable:
+        """Read ``index``, ``episode_index`` and ``action`` from ``root/data/**/*.parquet``."""
+        files = sorted(Path(root, "data").glob("**/*.parquet"))
+        if not files:
+            raise FileNotFoundError(f"no parquet files under {Path(root, 'data')}")
+        table = pa.concat_tables(pq.read_table(f, columns=[INDEX, "episode_index", ACTION]) for f in files)
+        table = table.sort_by(INDEX)
+        index = table[INDEX].to_numpy()
+        if not np.array_equal(index, np.arange(len(index))):
+            raise ValueError(f"{root}: the frames' index is not 0..{len(index) - 1} (missing or repeated frames)")
+        actions = np.stack(table[ACTION].to_numpy(zero_copy_only=False))
+        return cls.from_columns(actions, table["episode_index"].to_numpy(), chunk_size)
+
+    def lookup(self, index: Tensor) -> tuple[Tensor, Tensor]:
+        """(B, chunk_size, action_dim) chunks and their (B, chunk_size) padding flags."""
+        index = index.cpu()
+        if int(index.max()) >= len(self.actions):
+            raise IndexError(f"frame index {int(index.max())} is outside the action table ({len(self.actions)} frames)")
+        later = self.later[index]
+        return self.actions[later], self.is_pad[index]

@@ -11,7 +11,7 @@ import numpy as np
 import open_clip
 import pytest
 import torch
-from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 
@@ -280,3 +280,26 @@ def test_a_free_form_amount_without_text_is_described_in_words():
     two_axes = np.array([[0.03, 0.07, 0, 0, 0, 0, 0, -1]], dtype=np.float32)
     with pytest.raises(ValueError, match="matches no primitive"):
         policy.supervision_targets({"action": torch.from_numpy(two_axes)})
+
+
+@pytest.mark.parametrize("mode", [NormalizationMode.IDENTITY, NormalizationMode.MEAN_STD])
+def test_clip_rt_plus_looks_up_the_chunks_lerobots_delta_timestamps_would_load(tiny_dataset, mode):
+    config = ClipRTPlusConfig(clip_model="clip-rt-tiny", device="cpu")
+    config.normalization_mapping = {**config.normalization_mapping, "ACTION": mode}
+    plain = LeRobotDataset("local/clip_rt_tiny", root=tiny_dataset)  # as lerobot-train loads it for the policy
+    assert config.action_delta_indices is None
+    policy = make_policy(config, ds_meta=plain.meta)
+    preprocessor, _ = make_pre_post_processors(config, dataset_stats=plain.meta.stats)
+    chunked = LeRobotDataset(
+        "local/clip_rt_tiny", root=tiny_dataset, delta_timestamps={"action": [i / plain.fps for i in range(8)]}
+    )
+    frames = [0, 3, 9, 10, 16, 19]  # two episodes of 10: chunks that run past either end are padded
+    expected = preprocessor(torch.utils.data.default_collate([chunked[i] for i in frames]))
+    batch = preprocessor(torch.utils.data.default_collate([plain[i] for i in frames]))
+    looked_up = policy._chunks_of(batch)
+    torch.testing.assert_close(looked_up["action"], expected["action"])
+    torch.testing.assert_close(looked_up["action_is_pad"], expected["action_is_pad"])
+    assert looked_up["action_is_pad"][[2, 5]].sum() == 2 * 7 and not looked_up["action_is_pad"][[0, 3]].any()
+    assert policy(batch)[0].isfinite()
+    with pytest.raises(KeyError, match="index"):
+        policy({k: v for k, v in batch.items() if k != "index"})

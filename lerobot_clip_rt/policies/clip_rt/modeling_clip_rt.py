@@ -24,7 +24,7 @@ from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.loss import contrastive_imitation_loss, gather_batches, motion_keys_from, pairwise_logits
 from lerobot_clip_rt.policies.clip_rt.configuration_clip_rt import ClipRTConfig
 from lerobot_clip_rt.policies.common.modeling_clip_backbone import ClipBackbonePolicy
-from lerobot_clip_rt.supervision import VOCABULARY_FILE, SupervisionTable
+from lerobot_clip_rt.supervision import INDEX, VOCABULARY_FILE, SupervisionTable
 from lerobot_clip_rt.vocabulary import (
     GRIPPER_KEEP,
     MATCH_TOLERANCE,
@@ -35,9 +35,6 @@ from lerobot_clip_rt.vocabulary import (
     sample_paraphrase,
     supervision_for,
 )
-
-INDEX = "index"
-"""The global frame index LeRobot keeps in every training batch (the supervision table's key)."""
 
 
 class ClipRTPolicy(ClipBackbonePolicy):

@@ -56,7 +56,3 @@ class ClipRTPlusConfig(ClipBackboneConfig):
         super().validate_features()
         if self.regress_gripper_state and OBS_STATE not in self.input_features:
             raise ValueError(f"regress_gripper_state reads the gripper state from '{OBS_STATE}', which the data lacks")
-
-    @property
-    def action_delta_indices(self) -> list[int]:
-        return list(range(self.chunk_size))

@@ -7,12 +7,14 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
+from lerobot.processor import NormalizerProcessorStep, TransitionKey, create_transition
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
 from lerobot_clip_rt.decoder import ActionDecoder, text_tower_shape
 from lerobot_clip_rt.policies.clip_rt_plus.configuration_clip_rt_plus import ClipRTPlusConfig
 from lerobot_clip_rt.policies.common.modeling_clip_backbone import ClipBackbonePolicy
+from lerobot_clip_rt.supervision import INDEX, ActionChunkTable
 from lerobot_clip_rt.vocabulary import gripper_states_after
 
 ACTION_IS_PAD = "action_is_pad"
@@ -45,7 +47,19 @@ class ClipRTPlusPolicy(ClipBackbonePolicy):
         )
         if config.freeze_backbone:
             self.backbone.requires_grad_(False)
+        self.chunks = self._chunk_table(dataset_meta) if dataset_meta is not None else None
         self.reset()
+
+    def _chunk_table(self, dataset_meta: Any) -> ActionChunkTable:
+        """The dataset's chunks, normalised as the preprocessor normalises ``action``."""
+        table = ActionChunkTable.from_dataset_root(dataset_meta.root, self.config.chunk_size)
+        normalize = NormalizerProcessorStep(
+            features={ACTION: self.config.output_features[ACTION]},
+            norm_map=self.config.normalization_mapping,
+            stats=dataset_meta.stats,
+        )
+        actions = normalize(create_transition(action=table.actions))[TransitionKey.ACTION]
+        return ActionChunkTable(actions.float(), table.later, table.is_pad)
 
     def train(self, mode: bool = True) -> ClipRTPlusPolicy:
         """A frozen backbone stays in eval mode (its batch norms keep their statistics)."""
@@ -63,7 +77,13 @@ class ClipRTPlusPolicy(ClipBackbonePolicy):
 
     def forward(self, batch: dict[str, Any]) -> tuple[Tensor, dict[str, float]]:
         """L1 between the predicted and the dataset's chunk, steps past the episode end masked
-        (the gripper entry as the state it leaves with ``regress_gripper_state``)."""
+        (the gripper entry as the state it leaves with ``regress_gripper_state``).
+
+        A batch whose ``action`` holds one action per frame, as ``lerobot-train`` loads it, gets
+        its chunks from the dataset's table by ``index``; a batch of chunks is used as it is.
+        """
+        if batch[ACTION].ndim == 2:
+            batch = {**batch, **self._chunks_of(batch)}
         predicted = self._chunk(batch, for_loss=True)
         target = self.regression_target(batch)
         valid = ~batch[ACTION_IS_PAD] if ACTION_IS_PAD in batch else torch.ones(target.shape[:2], dtype=torch.bool)
@@ -72,12 +92,22 @@ class ClipRTPlusPolicy(ClipBackbonePolicy):
         return loss, {"l1_first_step": (predicted[:, 0] - target[:, 0]).abs().mean().item()}
 
     def regression_target(self, batch: dict[str, Any]) -> Tensor:
-        """The dataset's action chunks, the gripper entry as the state it leaves with ``regress_gripper_state``."""
+        """The batch's action chunks, the gripper entry as the state it leaves with ``regress_gripper_state``."""
         target = batch[ACTION]
         if self.config.regress_gripper_state:
             target = target.clone()
             target[..., -1] = gripper_states_after(target[..., -1], batch[OBS_STATE][:, -1])
         return target
+
+    def _chunks_of(self, batch: dict[str, Any]) -> dict[str, Tensor]:
+        if self.chunks is None or INDEX not in batch:
+            raise KeyError(
+                "CLIP-RT+ regresses action chunks: this batch holds one action per frame, and its chunks are "
+                "looked up by 'index' in the dataset the policy was made with (dataset_meta)"
+            )
+        chunks, is_pad = self.chunks.lookup(batch[INDEX])
+        device = batch[ACTION].device
+        return {ACTION: chunks.to(device), ACTION_IS_PAD: is_pad.to(device)}
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:

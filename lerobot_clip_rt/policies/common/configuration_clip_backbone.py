@@ -88,6 +88,7 @@ class ClipBackboneConfig(PreTrainedConfig):
 
     @property
     def action_delta_indices(self) -> None:
+        """None for CLIP-RT+ too: it reads its chunks from the dataset itself (``ActionChunkTable``)."""
         return None
 
     @property
