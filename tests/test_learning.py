@@ -20,7 +20,7 @@ from lerobot_clip_rt.policies.clip_rt import ClipRTConfig, ClipRTPolicy
 from lerobot_clip_rt.policies.clip_rt.processor_clip_rt import make_clip_rt_pre_post_processors
 from lerobot_clip_rt.policies.clip_rt_plus import ClipRTPlusConfig, ClipRTPlusPolicy
 from lerobot_clip_rt.policies.common import ClipImageProcessorStep
-from lerobot_clip_rt.supervision import SupervisionTable
+from lerobot_clip_rt.supervision import ActionChunkTable, SupervisionTable
 from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, gripper_states_before
 
 IMAGE_KEY = "observation.images.image"
@@ -105,17 +105,15 @@ def test_clip_rt_tiny_beats_random_primitives_on_point_after_a_short_cil_run(tra
 
 def chunks(frames: ScriptedFrames) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Per frame: the next CHUNK recorded actions of its demo, which of them lie past the demo's
-    end, and the gripper state before the step (1 open), as LeRobot's dataset would give them."""
+    end, and the gripper state before the step (1 open), as lerobot-train gives them to CLIP-RT+."""
     actions = LOOKUP_TABLE[np.asarray(frames.motion_ids)].astype(np.float32)
     demos = np.asarray(frames.demos)
     gripper = np.empty(len(demos), dtype=np.float32)
     for demo in np.unique(demos):
         rows = np.flatnonzero(demos == demo)
         gripper[rows] = gripper_states_before(actions[rows, 7])
-    later = np.minimum(np.arange(len(demos))[:, None] + np.arange(CHUNK), len(demos) - 1)
-    pad = demos[later] != demos[:, None]
-    later = np.where(pad, np.arange(len(demos))[:, None], later)
-    return torch.from_numpy(actions[later]), torch.from_numpy(pad), torch.from_numpy(gripper)
+    chunk, pad = ActionChunkTable.from_columns(actions, demos, CHUNK).lookup(torch.arange(len(demos)))
+    return chunk, pad, torch.from_numpy(gripper)
 
 
 def test_clip_rt_plus_on_clip_rts_backbone_beats_random_primitives_on_point(trained, tmp_path):
