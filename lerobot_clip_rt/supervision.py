@@ -103,20 +103,31 @@ class ActionChunkTable:
     """
 
     actions: Tensor
-    """(frames, action_dim), in global index order."""
+    """(frames, action_dim), row i the action of global frame index i."""
     later: Tensor
     """(frames, chunk_size) row of each chunk step, clamped to the episode's last frame."""
     is_pad: Tensor
+    present: Tensor
+    """Which frame indices the dataset's files hold (a download of some episodes holds a part)."""
 
     @classmethod
-    def from_columns(cls, actions: np.ndarray, episodes: np.ndarray, chunk_size: int) -> ActionChunkTable:
-        """From the action and episode_index columns of frames 0..N-1 (stored episode after episode)."""
-        ahead = np.arange(len(episodes))[:, None] + np.arange(chunk_size)
-        later = np.minimum(ahead, len(episodes) - 1)
-        is_pad = (ahead != later) | (episodes[later] != episodes[:, None])
+    def from_columns(
+        cls, index: np.ndarray, actions: np.ndarray, episodes: np.ndarray, chunk_size: int
+    ) -> ActionChunkTable:
+        """From the index, action and episode_index columns of a dataset's frames, in any order."""
+        size = int(index.max()) + 1
+        episode = np.full(size, -1, dtype=np.int64)
+        episode[index] = episodes
+        table = np.zeros((size, *actions.shape[1:]), dtype=np.float32)
+        table[index] = actions
+        ahead = np.arange(size)[:, None] + np.arange(chunk_size)
+        later = np.minimum(ahead, size - 1)
+        is_pad = (ahead != later) | (episode[later] != episode[:, None])
         for step in range(1, chunk_size):  # a padded step repeats the episode's last frame
             later[:, step] = np.where(is_pad[:, step], later[:, step - 1], later[:, step])
-        return cls(torch.as_tensor(actions, dtype=torch.float32), torch.from_numpy(later), torch.from_numpy(is_pad))
+        return cls(
+            torch.from_numpy(table), torch.from_numpy(later), torch.from_numpy(is_pad), torch.from_numpy(episode >= 0)
+        )
 
     @classmethod
     def from_dataset_root(cls, root: str | Path, chunk_size: int) -> ActionChunkTable:
@@ -125,17 +136,14 @@ class ActionChunkTable:
         if not files:
             raise FileNotFoundError(f"no parquet files under {Path(root, 'data')}")
         table = pa.concat_tables(pq.read_table(f, columns=[INDEX, "episode_index", ACTION]) for f in files)
-        table = table.sort_by(INDEX)
-        index = table[INDEX].to_numpy()
-        if not np.array_equal(index, np.arange(len(index))):
-            raise ValueError(f"{root}: the frames' index is not 0..{len(index) - 1} (missing or repeated frames)")
         actions = np.stack(table[ACTION].to_numpy(zero_copy_only=False))
-        return cls.from_columns(actions, table["episode_index"].to_numpy(), chunk_size)
+        return cls.from_columns(table[INDEX].to_numpy(), actions, table["episode_index"].to_numpy(), chunk_size)
 
     def lookup(self, index: Tensor) -> tuple[Tensor, Tensor]:
         """(B, chunk_size, action_dim) chunks and their (B, chunk_size) padding flags."""
         index = index.cpu()
-        if int(index.max()) >= len(self.actions):
-            raise IndexError(f"frame index {int(index.max())} is outside the action table ({len(self.actions)} frames)")
+        missing = index[(index >= len(self.present)) | ~self.present[index.clamp(max=len(self.present) - 1)]]
+        if len(missing):
+            raise IndexError(f"frame index {int(missing[0])} is not in the dataset's action column")
         later = self.later[index]
         return self.actions[later], self.is_pad[index]

@@ -112,7 +112,8 @@ def chunks(frames: ScriptedFrames) -> tuple[torch.Tensor, torch.Tensor, torch.Te
     for demo in np.unique(demos):
         rows = np.flatnonzero(demos == demo)
         gripper[rows] = gripper_states_before(actions[rows, 7])
-    chunk, pad = ActionChunkTable.from_columns(actions, demos, CHUNK).lookup(torch.arange(len(demos)))
+    table = ActionChunkTable.from_columns(np.arange(len(demos)), actions, demos, CHUNK)
+    chunk, pad = table.lookup(torch.arange(len(demos)))
     return chunk, pad, torch.from_numpy(gripper)
 
 

@@ -18,7 +18,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot_clip_rt import ClipRTConfig, ClipRTPlusConfig
 from lerobot_clip_rt.errors import ConfigError
 from lerobot_clip_rt.policies.clip_rt.modeling_clip_rt import ClipRTPolicy
-from lerobot_clip_rt.supervision import IMAGE_KEY, VOCABULARY_FILE
+from lerobot_clip_rt.supervision import IMAGE_KEY, VOCABULARY_FILE, ActionChunkTable
 from lerobot_clip_rt.vocabulary import HOLD, LOOKUP_TABLE, PRIMITIVE_TEXTS, MotionVocabulary, phrase_to_primitive
 
 
@@ -303,3 +303,17 @@ def test_clip_rt_plus_looks_up_the_chunks_lerobots_delta_timestamps_would_load(t
     assert policy(batch)[0].isfinite()
     with pytest.raises(KeyError, match="index"):
         policy({k: v for k, v in batch.items() if k != "index"})
+
+
+def test_action_chunks_of_a_partly_downloaded_dataset_keep_to_the_frames_it_holds():
+    """A hub download of some episodes holds some of the frame indices (here episodes 0 and 2 of 3)."""
+    index = np.r_[0:4, 7:10]
+    episodes = np.r_[[0] * 4, [2] * 3]
+    table = ActionChunkTable.from_columns(index, index[:, None].astype(np.float32), episodes, chunk_size=3)
+    chunks, is_pad = table.lookup(torch.tensor([2, 7, 9]))
+    assert chunks[..., 0].tolist() == [[2, 3, 3], [7, 8, 9], [9, 9, 9]]
+    assert is_pad.tolist() == [[False, False, True], [False, False, False], [False, True, True]]
+    with pytest.raises(IndexError, match="frame index 5"):
+        table.lookup(torch.tensor([1, 5]))
+    with pytest.raises(IndexError, match="frame index 12"):
+        table.lookup(torch.tensor([12]))

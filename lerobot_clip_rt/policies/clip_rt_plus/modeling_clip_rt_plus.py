@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import replace
 from typing import Any
 
 import torch
@@ -59,7 +60,7 @@ class ClipRTPlusPolicy(ClipBackbonePolicy):
             stats=dataset_meta.stats,
         )
         actions = normalize(create_transition(action=table.actions))[TransitionKey.ACTION]
-        return ActionChunkTable(actions.float(), table.later, table.is_pad)
+        return replace(table, actions=actions.float())
 
     def train(self, mode: bool = True) -> ClipRTPlusPolicy:
         """A frozen backbone stays in eval mode (its batch norms keep their statistics)."""
