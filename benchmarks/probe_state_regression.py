@@ -32,6 +32,7 @@ from lerobot_clip_rt.data.translate import OfflineTranslator
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes
 from lerobot_clip_rt.envs.tasks.novel import doodle_left, stamp_spot
 from lerobot_clip_rt.pipeline import EVAL_SEED
+from lerobot_clip_rt.supervision import ActionChunkTable
 from lerobot_clip_rt.vocabulary import NO_MOTION, MotionVocabulary, gripper_commands_to_states
 
 GRIPPER = 7
@@ -97,10 +98,9 @@ def chunk_targets(actions: np.ndarray, demos: np.ndarray, chunk: int) -> tuple[n
     for demo in np.unique(demos):
         rows = np.flatnonzero(demos == demo)
         targets[rows, GRIPPER] = gripper_commands_to_states(actions[rows, GRIPPER])
-    index = np.arange(len(actions))[:, None] + np.arange(chunk)[None]
-    padded = (index >= len(actions)) | (demos[np.minimum(index, len(actions) - 1)] != demos[:, None])
-    index = np.where(padded, index[:, :1], index)  # padded steps are masked out of the loss
-    return targets[index], padded
+    table = ActionChunkTable.from_columns(np.arange(len(actions)), targets, demos, chunk)
+    chunks, padded = table.lookup(torch.arange(len(actions)))  # padded steps are masked out of the loss
+    return chunks.numpy(), padded.numpy()
 
 
 def train_and_roll_out(env: TabletopEnv, recorded: _StateRecorder, loss: str, chunk: int, steps: int,
