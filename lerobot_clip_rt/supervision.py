@@ -49,6 +49,14 @@ SUPERVISION_FEATURES = {
 """LeRobotDataset feature specs of the two supervision columns."""
 
 
+def parquet_files(root: str | Path) -> list[Path]:
+    """A LeRobotDataset's frame files, ``root/data/**/*.parquet``, in order."""
+    files = sorted(Path(root, "data").glob("**/*.parquet"))
+    if not files:
+        raise FileNotFoundError(f"no parquet files under {Path(root, 'data')}")
+    return files
+
+
 @dataclass(frozen=True)
 class SupervisionTable:
     """Supervision text and motion id of every frame, indexed by the global frame ``index``."""
@@ -61,9 +69,7 @@ class SupervisionTable:
     @classmethod
     def from_dataset_root(cls, root: str | Path) -> SupervisionTable | None:
         """Read the columns from ``root/data/**/*.parquet``; None when the dataset has neither."""
-        files = sorted(Path(root, "data").glob("**/*.parquet"))
-        if not files:
-            raise FileNotFoundError(f"no parquet files under {Path(root, 'data')}")
+        files = parquet_files(root)
         schema = pq.read_schema(files[0])
         columns = [c for c in (SUPERVISION_KEY, MOTION_ID_KEY) if c in schema.names]
         if not columns:
@@ -132,9 +138,7 @@ class ActionChunkTable:
     @classmethod
     def from_dataset_root(cls, root: str | Path, chunk_size: int) -> ActionChunkTable:
         """Read ``index``, ``episode_index`` and ``action`` from ``root/data/**/*.parquet``."""
-        files = sorted(Path(root, "data").glob("**/*.parquet"))
-        if not files:
-            raise FileNotFoundError(f"no parquet files under {Path(root, 'data')}")
+        files = parquet_files(root)
         table = pa.concat_tables(pq.read_table(f, columns=[INDEX, "episode_index", ACTION]) for f in files)
         actions = np.stack(table[ACTION].to_numpy(zero_copy_only=False))
         return cls.from_columns(table[INDEX].to_numpy(), actions, table["episode_index"].to_numpy(), chunk_size)
