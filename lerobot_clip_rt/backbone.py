@@ -30,7 +30,6 @@ from torch import Tensor, nn
 
 from lerobot_clip_rt.errors import ConfigError
 
-TINY_MODEL = "clip-rt-tiny"
 DEFAULT_INSTRUCTION_PROMPT = "what motion should the robot arm perform to complete the instruction '{instruction}'?"
 
 open_clip.add_model_config(Path(__file__).parent / "model_configs")

@@ -256,6 +256,29 @@ def test_clip_rt_plus_decodes_a_chunk_in_one_pass_and_serves_it_from_a_queue():
     assert len(calls) == 3
 
 
+def test_clip_rt_plus_temporal_ensembling_averages_every_chunk_that_predicted_the_step():
+    policy = _tiny_plus(n_action_steps=1, temporal_ensemble_coeff=0.5)
+    frames = [{"observation.images.image": torch.rand(1, 3, 64, 64), "task": ["pick the bowl"]} for _ in range(3)]
+    chunks = [policy.predict_action_chunk(frame)[0] for frame in frames]
+    served = [policy.select_action(frame)[0] for frame in frames]
+    # Step 2 was predicted by the chunks of steps 0, 1 and 2; the oldest weighs exp(0), the newest exp(-1).
+    weights = torch.exp(-0.5 * torch.arange(3.0))
+    expected = (weights[:, None] * torch.stack([chunks[0][2], chunks[1][1], chunks[2][0]])).sum(0) / weights.sum()
+    torch.testing.assert_close(served[2], expected)
+    torch.testing.assert_close(served[0], chunks[0][0])
+    with pytest.raises(ConfigError, match="set n_action_steps=1"):
+        _tiny_plus(n_action_steps=8, temporal_ensemble_coeff=0.01)
+
+
+@pytest.mark.parametrize(("recipe", "config_class"), [("bench_libero_clip_rt", ClipRTConfig),
+                                                      ("bench_libero_plus", ClipRTPlusConfig)])  # fmt: skip
+def test_the_cpu_benchmarks_recipes_are_valid_policy_configs(recipe, config_class):
+    settings = json.loads((CONFIGS / f"{recipe}.json").read_text())["policy"]
+    assert settings.pop("type") == config_class().type
+    config = config_class(**settings)
+    assert (config.clip_model, config.device) == ("clip-rt-tiny", "cpu")
+
+
 def test_clip_rt_plus_l1_loss_ignores_steps_past_the_episode_end():
     policy = _tiny_plus().train()
     torch.manual_seed(0)

@@ -25,6 +25,11 @@ class ClipRTPlusConfig(ClipBackboneConfig):
     chunk_size: int = 8
     # Actions of each predicted chunk executed before the next query (paper: all 8, open loop).
     n_action_steps: int = 8
+    # ACT's temporal ensembling (LeRobot's ACTTemporalEnsembler, weights exp(-coeff * i), the
+    # oldest prediction first; ACT uses 0.01): predict a chunk every step and execute the
+    # weighted mean of every prediction made for this step. None: the queue of n_action_steps.
+    # Not in the paper; needs n_action_steps=1.
+    temporal_ensemble_coeff: float | None = None
     # Decoder shape; None copies the backbone's text tower (the paper: 24 x 1024, 16 heads).
     # decoder_layers=0: no transformer, the head reads the two embeddings through one linear map.
     decoder_width: int | None = None
@@ -51,6 +56,11 @@ class ClipRTPlusConfig(ClipBackboneConfig):
         super().__post_init__()
         if not 1 <= self.n_action_steps <= self.chunk_size:
             raise ConfigError(f"n_action_steps must be in [1, chunk_size={self.chunk_size}], got {self.n_action_steps}")
+        if self.temporal_ensemble_coeff is not None and self.n_action_steps != 1:
+            raise ConfigError(
+                "temporal_ensemble_coeff predicts a chunk at every step: set n_action_steps=1, "
+                f"got {self.n_action_steps}"
+            )
 
     def validate_features(self) -> None:
         super().validate_features()

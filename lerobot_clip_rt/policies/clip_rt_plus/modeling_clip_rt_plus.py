@@ -8,6 +8,7 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
+from lerobot.policies.act.modeling_act import ACTTemporalEnsembler
 from lerobot.processor import NormalizerProcessorStep, TransitionKey, create_transition
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
@@ -71,6 +72,8 @@ class ClipRTPlusPolicy(ClipBackbonePolicy):
 
     def reset(self) -> None:
         self._queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
+        coeff = self.config.temporal_ensemble_coeff
+        self._ensembler = None if coeff is None else ACTTemporalEnsembler(coeff, self.config.chunk_size)
 
     def _chunk(self, batch: dict[str, Any], for_loss: bool) -> Tensor:
         image, instruction = self.embed(batch, for_loss=for_loss)
@@ -117,7 +120,13 @@ class ClipRTPlusPolicy(ClipBackbonePolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Any], **kwargs: Any) -> Tensor:
-        """The next queued action; a new chunk is predicted when the queue is empty."""
+        """The next queued action; a new chunk is predicted when the queue is empty.
+
+        With ``temporal_ensemble_coeff`` every call predicts a chunk and returns the ensemble's
+        action for this step.
+        """
+        if self._ensembler is not None:
+            return self._ensembler.update(self.predict_action_chunk(batch))
         if not self._queue:
             chunk = self.predict_action_chunk(batch)[:, : self.config.n_action_steps]
             self._queue.extend(chunk.transpose(0, 1))
