@@ -41,7 +41,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", type=Path, default=Path("outputs/bench_libero"))
     parser.add_argument("--task_ids", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--demos", type=int, default=10, help="scripted demonstrations per task")
+    parser.add_argument("--demos", type=int, default=20, help="scripted demonstrations per task")
     parser.add_argument("--first_init_state", type=int, default=25, help="init state of the first demonstration")
     parser.add_argument("--episodes", type=int, default=20, help="evaluation episodes per task (init states 0..)")
     parser.add_argument("--image_size", type=int, default=128)
