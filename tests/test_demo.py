@@ -3,21 +3,19 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
+from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.demo import DemoConfig, run_demo
 from lerobot_clip_rt.envs.tasks import TASK_SETS
 from lerobot_clip_rt.pretrain import PretrainConfig, pretrain
 
 pytestmark = pytest.mark.slow  # end to end: collection, STA, conversion, lerobot-train, lerobot-eval
 
-CONFIGS = Path(__file__).resolve().parent.parent / "configs"
-
 
 def test_demo_runs_every_stage_and_reuses_them(tmp_path, capsys):
-    train_config = json.loads((CONFIGS / "demo_tabletop.json").read_text())
+    train_config = json.loads((CONFIG_DIR / "demo_tabletop.json").read_text())
     train_config.update(batch_size=4, log_freq=1, save_freq=2)
     (tmp_path / "train.json").write_text(json.dumps(train_config))
     config = DemoConfig(
@@ -38,7 +36,7 @@ def test_demo_runs_every_stage_and_reuses_them(tmp_path, capsys):
 
 
 def test_demo_ablation_flags_run_on_the_same_data(tmp_path):
-    train_config = json.loads((CONFIGS / "demo_tabletop.json").read_text())
+    train_config = json.loads((CONFIG_DIR / "demo_tabletop.json").read_text())
     train_config.update(batch_size=4, log_freq=1, save_freq=1)
     (tmp_path / "train.json").write_text(json.dumps(train_config))
     config = DemoConfig(
@@ -46,7 +44,7 @@ def test_demo_ablation_flags_run_on_the_same_data(tmp_path):
         methods=["passive", "action", "clip_rt_plus"], few_shot=[1], single_task=True,
         train_config=tmp_path / "train.json", plus_train_config=tmp_path / "plus.json",
     )  # fmt: skip
-    plus_config = json.loads((CONFIGS / "demo_tabletop_plus.json").read_text())
+    plus_config = json.loads((CONFIG_DIR / "demo_tabletop_plus.json").read_text())
     plus_config.update(batch_size=4, log_freq=1, save_freq=1)
     (tmp_path / "plus.json").write_text(json.dumps(plus_config))
     results = run_demo(config)
@@ -66,7 +64,7 @@ def test_demo_ablation_flags_run_on_the_same_data(tmp_path):
 
 
 def test_single_task_policies_share_the_multi_task_policys_steps(tmp_path):
-    train_config = json.loads((CONFIGS / "demo_tabletop.json").read_text())
+    train_config = json.loads((CONFIG_DIR / "demo_tabletop.json").read_text())
     train_config.update(batch_size=4, log_freq=1, save_freq=1)
     (tmp_path / "train.json").write_text(json.dumps(train_config))
     config = DemoConfig(
@@ -83,10 +81,10 @@ def test_single_task_policies_share_the_multi_task_policys_steps(tmp_path):
 
 
 def test_sim_pretraining_feeds_zero_and_few_shot_fine_tuning(tmp_path):
-    train_config = json.loads((CONFIGS / "demo_tabletop.json").read_text())
+    train_config = json.loads((CONFIG_DIR / "demo_tabletop.json").read_text())
     train_config.update(batch_size=4, log_freq=1, save_freq=1)
     (tmp_path / "train.json").write_text(json.dumps(train_config))
-    pretrain_config = json.loads((CONFIGS / "pretrain_tabletop.json").read_text())
+    pretrain_config = json.loads((CONFIG_DIR / "pretrain_tabletop.json").read_text())
     pretrain_config.update(batch_size=4, log_freq=1, save_freq=2)
     pretrain_config["policy"]["optimizer_lr"] = 0.002
     (tmp_path / "pretrain.json").write_text(json.dumps(pretrain_config))

@@ -7,13 +7,13 @@ import json
 import random
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 
+from lerobot_clip_rt.configs import CONFIG_DIR
 from lerobot_clip_rt.data.operator import ScriptedFrames, scripted_frames
 from lerobot_clip_rt.envs.tabletop import TabletopEnv, count_successes, random_primitive
 from lerobot_clip_rt.policies.clip_rt import ClipRTConfig, ClipRTPolicy
@@ -26,7 +26,6 @@ from lerobot_clip_rt.vocabulary import LOOKUP_TABLE, gripper_states_before
 IMAGE_KEY = "observation.images.image"
 DEMOS, STEPS, PLUS_STEPS, EPISODES, CHUNK = 60, 450, 300, 20, 8
 TRAIN_SEED, EVAL_SEED = 1000, 90_000
-CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 pytestmark = pytest.mark.slow  # training runs and rollouts
 
@@ -120,7 +119,7 @@ def chunks(frames: ScriptedFrames) -> tuple[torch.Tensor, torch.Tensor, torch.Te
 def test_clip_rt_plus_on_clip_rts_backbone_beats_random_primitives_on_point(trained, tmp_path):
     """The demo's recipe (configs/demo_tabletop_plus.json) on a CLIP-RT saved as LeRobot saves it."""
     trained.clip_rt.save_pretrained(tmp_path / "clip_rt")
-    recipe = json.loads((CONFIGS / "demo_tabletop_plus.json").read_text())["policy"]
+    recipe = json.loads((CONFIG_DIR / "demo_tabletop_plus.json").read_text())["policy"]
     recipe = {k: v for k, v in recipe.items() if k not in ("type", "push_to_hub")}
     config = ClipRTPlusConfig(
         **{**recipe, "clip_pretrained": str(tmp_path / "clip_rt"), "scheduler_decay_steps": PLUS_STEPS},
