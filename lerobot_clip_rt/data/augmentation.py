@@ -25,6 +25,9 @@ Where this differs from Algorithm 1, and why (measured in docs/data_collection.m
   largest part of the motion left to the waypoint (never down): an upward one lifted what the
   demo kept on the table (a slide counts only an object that stayed within 2 cm of it), and a
   sideways one swept the fingers, which stick out along y, into the object the slide was nearing.
+* Where the gripper touches an object it does not hold, at a step of the demo's own or at the
+  waypoint they lead to (a lid it presses, a die it pushes), a deviation goes upwards too: a
+  sideways one ran the fingers into the trash can's rim and its recovery was blocked.
 * A deviation never takes the tool nearer the arm's base than the demo came. There the arm folds,
   and with a turned tool (the cabinet's handle, gripped from the front) it cannot follow: such
   deviations were most of open_cabinet's drops.
@@ -168,15 +171,19 @@ def augment(
     open_and_low: np.ndarray | None = None,
     held_and_low: np.ndarray | None = None,
     positions: np.ndarray | None = None,
+    touching: np.ndarray | None = None,
 ) -> list[AugmentedStep]:
     """One augmented trajectory for a demo's (T, 8) actions.
 
     ``open_and_low`` (T,) marks the demo steps before which the fingers are open and the tool is
     below ``LOW_TOOL_M`` (``fingers_open_and_low``); their deviations go upwards. ``held_and_low``
     marks those before which an object is held that low (``replay_demo``); theirs back off.
-    None: no step is. ``positions`` (T, 3), the tool's position before each demo step, keeps
-    deviations no nearer the arm's base than the demo came (None: no such limit). A fine step
-    starts where the demo's did: re-walks keep each segment's sum and recoveries undo deviations.
+    ``touching`` marks those before which the gripper touches an object it does not hold
+    (``replay_demo``): the deviations before a step that touches one, or that leads to a
+    waypoint that does, go upwards. None: no step is. ``positions`` (T, 3), the tool's position
+    before each demo step, keeps deviations no nearer the arm's base than the demo came (None: no
+    such limit). A fine step starts where the demo's did: re-walks keep each segment's sum and
+    recoveries undo deviations.
     """
     actions = np.asarray(actions, dtype=np.float64)
     closest = None if positions is None else float(np.linalg.norm(np.asarray(positions)[:, :2], axis=1).min())
@@ -201,7 +208,9 @@ def augment(
             to_waypoint = actions[t:end, :3].sum(axis=0)
             if np.linalg.norm(to_waypoint) > EPSILON_M:
                 reach = None if closest is None else (np.asarray(positions[t], dtype=np.float64), closest)
-                deviation = _deviation(to_waypoint, rng, upward_only=open_and_low is not None and open_and_low[t],
+                touches = touching is not None and bool(touching[t : end + 1].any())
+                upward = touches or (open_and_low is not None and bool(open_and_low[t]))
+                deviation = _deviation(to_waypoint, rng, upward_only=upward,
                                        back_off=held_and_low is not None and held_and_low[t], reach=reach)  # fmt: skip
                 recovery = -deviation
                 recovery[7] = GRIPPER_KEEP
@@ -282,6 +291,8 @@ class DemoReplay:
     """The fingers are open at reset (some tasks start holding an object)."""
     held_and_low: np.ndarray
     """An object is held and the tool is below ``LOW_TOOL_M`` before the step."""
+    touching: np.ndarray
+    """The gripper touches an object it does not hold before the step (a lid it presses, a die it pushes)."""
     reached_errors: np.ndarray
     """How far (m) the step ended from its commanded pose: near the arm's reach, a demo's own
     steps end a few centimetres off, as they did when it was recorded."""
@@ -292,11 +303,12 @@ def replay_demo(env: TabletopEnv, seed: int, actions: np.ndarray) -> DemoReplay:
     env.render_observations = False
     env.reset(seed=seed)
     starts_open = env.robot.gripper_open
-    held, errors = [], []
+    held, touching, errors = [], [], []
     for action in actions:
         held.append(env.robot.attached is not None and env.robot.tcp_pose()[0][2] < LOW_TOOL_M)
+        touching.append(env.robot.touches_unheld_object())
         errors.append(env.step(action)[4]["reached_error"])
-    return DemoReplay(starts_open, np.array(held, dtype=bool), np.array(errors))
+    return DemoReplay(starts_open, np.array(held, dtype=bool), np.array(touching), np.array(errors))
 
 
 def segment_sums(steps: list[AugmentedStep], executed_only: bool = True) -> dict[int, np.ndarray]:
@@ -449,7 +461,7 @@ def _augment_demo(
             continue
         shutil.rmtree(target, ignore_errors=True)
         rng = random.Random(f"{config.seed}/{directory.parent.name}/{directory.name}/{k}")
-        trajectory = augment(actions, rng, open_and_low, replay.held_and_low, positions)
+        trajectory = augment(actions, rng, open_and_low, replay.held_and_low, positions, replay.touching)
         writer = EpisodeWriter(target, {**meta, "source": "augmented", "augments": str(directory), "sta_index": k})
         try:
             report = execute_in_sim(env, meta["seed"], trajectory, writer, rng, replay.reached_errors)

@@ -143,6 +143,22 @@ class TabletopRobot:
     def finger_opening(self) -> float:
         return float(self.data.qpos[self.finger_qpos].sum())
 
+    def touches_unheld_object(self) -> bool:
+        """Whether the gripper or a finger touches an object (not the arm, the table, or what the
+        hand holds: a grasped object, a door by its handle)."""
+        hand = {self.gripper_body, self.model.body("finger_left").id, self.model.body("finger_right").id}
+        ignored = {self.model.body("base").id, 0}
+        if self.attached is not None:
+            ignored.add(self.model.body(self.attached).rootid[0])
+        if self.held_handle is not None:
+            ignored.add(self.model.body_rootid[self.model.geom(self.held_handle).bodyid[0]])
+        for contact in self.data.contact[: self.data.ncon]:
+            first, second = self.model.geom_bodyid[[contact.geom1, contact.geom2]]
+            for mine, other in ((first, second), (second, first)):
+                if mine in hand and self.model.body_rootid[other] not in ignored:
+                    return True
+        return False
+
     # ------------------------------------------------------------------------------ control
 
     def reset(self) -> None:

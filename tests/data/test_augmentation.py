@@ -180,6 +180,38 @@ def test_the_demo_is_replayed_to_find_where_an_object_is_held_low(tmp_path):
     env.close()
 
 
+def test_deviations_before_a_waypoint_where_the_gripper_touches_an_object_go_upward():
+    """Pressing a lid or pushing a die, a sideways deviation runs the fingers into the object and
+    its recovery is blocked: deviations go up instead, while the segment touches something."""
+    press = np.stack([_a(t) for t in ["lower arm by 10cm", "lower arm by 1cm", "lower arm by 1cm", "lower arm by 1cm"]])
+    contact_at_the_waypoint = np.array([False, False, False, True])
+    sideways = 0
+    for seed in range(20):
+        free = [s.action for s in augment(press, random.Random(seed)) if s.kind == "deviation"]
+        sideways += sum(bool(d[:2].any()) for d in free)
+        steps = augment(press, random.Random(seed), touching=contact_at_the_waypoint)
+        np.testing.assert_allclose(segment_sums(steps)[0], press[:, :7].sum(axis=0), atol=1e-6)
+        deviations = [s.action for s in steps if s.kind == "deviation"]
+        assert len(deviations) == 3 and all(d[2] > 0 and not d[:2].any() for d in deviations), deviations
+    assert sideways > 10, "without contacts most deviations are sideways"
+
+
+def test_the_demo_is_replayed_to_find_where_the_gripper_touches_what_it_does_not_hold(tmp_path):
+    for task in ("open_trashcan", "pick"):
+        collect(TeleopConfig(tasks=[task], episodes=1, operator="scripted", image_size=32, output=tmp_path / task))
+        (directory,) = episode_directories(tmp_path / task)
+        actions = np.stack([s.action for s in read_episode(directory)])
+        env = TabletopEnv(task, observation_width=32, observation_height=32, episode_length=10_000)
+        touching = replay_demo(env, episode_meta(directory)["seed"], actions).touching
+        env.close()
+        assert not touching[0], f"{task}: the gripper starts clear of everything"
+        if task == "open_trashcan":
+            assert touching[-3:].any(), "the closed fingers press the lid at the end"
+        else:
+            closes = [i for i, a in enumerate(actions) if is_gripper_event(a) and a[7] == 0]
+            assert not touching[closes[-1] + 1 :].any(), "the grasped cup is held, not touched"
+
+
 def test_free_form_remainders_keep_sums_and_get_text():
     demo = np.array([[0.034, 0, 0, 0, 0, 0, 0, -1]] + [[0.01, 0, 0, 0, 0, 0, 0, -1]] * 3
                     + [[0, 0, 0, 0, 0, 1.0472, 0, -1]], dtype=np.float32)  # fmt: skip
