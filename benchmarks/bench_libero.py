@@ -41,8 +41,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", type=Path, default=Path("outputs/bench_libero"))
     parser.add_argument("--task_ids", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--demos", type=int, default=20, help="scripted demonstrations per task")
-    parser.add_argument("--first_init_state", type=int, default=25, help="init state of the first demonstration")
+    parser.add_argument("--demos", type=int, default=30, help="scripted demonstrations per task")
+    parser.add_argument("--first_init_state", type=int, default=20, help="init state of the first demonstration")
     parser.add_argument("--episodes", type=int, default=20, help="evaluation episodes per task (init states 0..)")
     parser.add_argument("--image_size", type=int, default=128)
     parser.add_argument("--discretize_k", type=int, default=8)
@@ -51,6 +51,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel recordings and rollouts")
     parser.add_argument("--redo", action="store_true")
     args = parser.parse_args()
+    if args.first_init_state < args.episodes:
+        parser.error(f"--first_init_state={args.first_init_state} would demonstrate init states that the "
+                     f"evaluation uses (0..{args.episodes - 1})")  # fmt: skip
     stages = Stages(args.output, args.redo, command="bench-libero")
     single_thread = {"OMP_NUM_THREADS": "1"} if args.workers > 1 else {}
 

@@ -414,16 +414,29 @@ def make_task_env(suite_name: str, task_id: int, image_size: int | None, seed: i
 
 def collect_task(config: LiberoDemosConfig, task_id: int, progress: tqdm) -> dict:
     """Demonstrations of one task into ``<task name>_demo.hdf5``; returns its counts."""
+    from lerobot.envs.libero import get_task_init_states
     from libero.libero import benchmark
 
-    task = benchmark.get_benchmark_dict()[config.suite]().get_task(task_id)
+    suite = benchmark.get_benchmark_dict()[config.suite]()
+    task = suite.get_task(task_id)
     final = config.output / f"{task.name}_demo.hdf5"
     partial = final.with_name(final.name + ".partial")
     report = {"task_id": task_id, "task": task.language, "file": str(final), "attempts": 0, "demos": 0}
     if final.is_file():
         with h5py.File(final, "r") as handle:
             attributes = handle["data"].attrs
+            first = int(attributes.get("first_init_state", config.first_init_state))
             report.update(demos=int(attributes["num_demos"]), attempts=int(attributes["attempts"]))
+        # A finished file of another request would be reused silently: refuse it, naming it.
+        exhausted = first + report["attempts"] >= len(get_task_init_states(suite, task_id))
+        if (
+            first != config.first_init_state
+            or report["demos"] > config.episodes
+            or (report["demos"] < config.episodes and not exhausted)
+        ):
+            raise ConfigError(f"{final} holds {report['demos']} demos from init state {first}, not "
+                              f"--episodes={config.episodes} from --first_init_state={config.first_init_state}: "
+                              "rerun with those, or delete the file")  # fmt: skip
         progress.update(report["demos"])
         return report | {"reused": True}
     task_env = make_task_env(config.suite, task_id, config.image_size, config.seed)

@@ -63,6 +63,10 @@ def test_expert_solves_two_init_states_in_libero_layout_and_converts(tmp_path):
 
     rerun = subprocess.run(command, capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
     assert rerun.returncode == 0 and json.loads((tmp_path / "demos" / "report.json").read_text())[0]["reused"]
+    for other_request in ("--episodes=3", "--first_init_state=1"):  # a finished file of another request
+        refused = subprocess.run([*command, other_request], capture_output=True, text=True, timeout=300,
+                                 stdin=subprocess.DEVNULL)  # fmt: skip
+        assert refused.returncode != 0 and SOUP in refused.stderr and "delete the file" in refused.stderr
 
     counts = convert(LiberoConvertConfig(inputs=[tmp_path / "demos"], output=tmp_path / "lerobot"))
     assert counts["episodes"] == 2 and counts["frames"] > 100
