@@ -427,12 +427,15 @@ def collect_task(config: LiberoDemosConfig, task_id: int, progress: tqdm) -> dic
             attributes = handle["data"].attrs
             first = int(attributes.get("first_init_state", config.first_init_state))
             report.update(demos=int(attributes["num_demos"]), attempts=int(attributes["attempts"]))
-        # A finished file of another request would be reused silently: refuse it, naming it.
-        exhausted = first + report["attempts"] >= len(get_task_init_states(suite, task_id))
+        # A finished file of another request would be reused silently: refuse it, naming it. Fewer
+        # demos than asked is that request only if the file ran out of init states.
         if (
             first != config.first_init_state
             or report["demos"] > config.episodes
-            or (report["demos"] < config.episodes and not exhausted)
+            or (
+                report["demos"] < config.episodes
+                and first + report["attempts"] < len(get_task_init_states(suite, task_id))
+            )
         ):
             raise ConfigError(f"{final} holds {report['demos']} demos from init state {first}, not "
                               f"--episodes={config.episodes} from --first_init_state={config.first_init_state}: "

@@ -88,6 +88,7 @@ class TabletopRobot:
         self.finger_qpos = np.array([self.model.joint(f).qposadr[0] for f in ("finger_left", "finger_right")])
         self.tcp = self.model.site("tcp").id
         self.gripper_body = self.model.body("gripper").id
+        self._hand_bodies = {self.gripper_body, self.model.body("finger_left").id, self.model.body("finger_right").id}
         self.home_joints = self._solve_home()
         self.attached: str | None = None
         self.held_handle: str | None = None
@@ -146,7 +147,6 @@ class TabletopRobot:
     def touches_unheld_object(self) -> bool:
         """Whether the gripper or a finger touches an object (not the arm, the table, or what the
         hand holds: a grasped object, a door by its handle)."""
-        hand = {self.gripper_body, self.model.body("finger_left").id, self.model.body("finger_right").id}
         ignored = {self.model.body("base").id, 0}
         if self.attached is not None:
             ignored.add(self.model.body(self.attached).rootid[0])
@@ -155,7 +155,7 @@ class TabletopRobot:
         for contact in self.data.contact[: self.data.ncon]:
             first, second = self.model.geom_bodyid[[contact.geom1, contact.geom2]]
             for mine, other in ((first, second), (second, first)):
-                if mine in hand and self.model.body_rootid[other] not in ignored:
+                if mine in self._hand_bodies and self.model.body_rootid[other] not in ignored:
                     return True
         return False
 
