@@ -27,8 +27,9 @@ if [ ! -x .venv/bin/python ]; then
   echo "creating .venv with $python"
   "$python" -m venv .venv
 fi
-.venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e ".[dev,libero]"
+# No wheel cache: PyPI's PyTorch and its CUDA libraries would keep several GB more on disk beside the venv.
+.venv/bin/python -m pip install --quiet --no-cache-dir --upgrade pip
+.venv/bin/python -m pip install --quiet --no-cache-dir -e ".[dev,libero]"
 
 # LeRobot's video decoder (torchcodec) needs FFmpeg's shared libraries; without them every LeRobot
 # command prints a long "Could not load libtorchcodec" traceback. Installed here where apt can.
