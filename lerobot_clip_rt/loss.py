@@ -38,6 +38,8 @@ def contrastive_imitation_loss(
     logit_scale: Tensor,
     logit_bias: Tensor | None = None,
     primitives: Tensor | None = None,
+    primitive_keys: Tensor | None = None,
+    num_primitives: int | None = None,
 ) -> Tensor:
     """Sigmoid binary cross-entropy over all (context, supervision) pairs, mean-reduced.
 
@@ -51,13 +53,29 @@ def contrastive_imitation_loss(
     adds P columns to the M x M matrix of equation (3): every context is then also pushed
     towards its own primitive and away from every other one, not only from the few the batch
     happens to hold. Free-form keys must not fall in 0..P-1 (see ``motion_keys_from``).
+
+    ``primitive_keys`` makes ``primitives`` a sample of a vocabulary of ``num_primitives``: the
+    sample holds every row's own primitive, and its other columns stand in for all the
+    primitives left out (weighted by how many each represents, the mean taken over the full
+    matrix), so the loss is an unbiased estimate of contrasting the whole vocabulary.
     """
-    columns, column_keys = supervision, motion_keys
+    columns, column_keys, weights = supervision, motion_keys, None
+    full_width = len(supervision)
     if primitives is not None:
+        if primitive_keys is None:
+            primitive_keys = torch.arange(len(primitives), device=motion_keys.device)
         columns = torch.cat([supervision, primitives])
-        column_keys = torch.cat([motion_keys, torch.arange(len(primitives), device=motion_keys.device)])
+        column_keys = torch.cat([motion_keys, primitive_keys])
+        full_width += num_primitives or len(primitives)
+        drawn = ~torch.isin(primitive_keys, motion_keys)  # columns no row of the batch did
+        if full_width > len(columns) and drawn.any():
+            represented = (full_width - len(supervision) - int((~drawn).sum())) / int(drawn.sum())
+            weights = torch.cat([torch.ones(len(supervision), device=drawn.device), 1 + drawn * (represented - 1)])
     logits = pairwise_logits(context, columns, logit_scale, logit_bias)
-    return F.binary_cross_entropy_with_logits(logits, pairwise_labels(motion_keys, column_keys))
+    losses = F.binary_cross_entropy_with_logits(logits, pairwise_labels(motion_keys, column_keys), reduction="none")
+    if weights is not None:
+        losses = losses * weights
+    return losses.sum() / (len(context) * full_width)
 
 
 def motion_keys_from(motion_ids: Tensor, actions: Tensor, num_primitives: int = 0) -> Tensor:

@@ -56,6 +56,28 @@ def test_primitive_columns_score_every_frame_against_the_whole_vocabulary():
     assert primitives.grad.abs().sum() > 0  # the primitive texts are trained too
 
 
+def test_a_sample_of_the_primitives_estimates_the_whole_vocabularys_loss_without_bias():
+    torch.manual_seed(0)
+    context, supervision = F.normalize(torch.randn(4, 8), dim=-1), F.normalize(torch.randn(4, 8), dim=-1)
+    primitives = F.normalize(torch.randn(20, 8), dim=-1)
+    keys = torch.tensor([1, 1, 5, 7])
+    scale = torch.tensor(math.log(10.0))
+    full = contrastive_imitation_loss(context, supervision, keys, scale, primitives=primitives).item()
+    every = torch.arange(20)
+    assert contrastive_imitation_loss(context, supervision, keys, scale, None, primitives, every, 20).item() == (
+        pytest.approx(full, rel=1e-6)
+    )
+    others = torch.tensor([i for i in range(20) if i not in (1, 5, 7)])
+    estimates = []
+    for _ in range(3000):  # the batch's own 3 primitives and 5 of the other 17
+        sample = torch.cat([torch.tensor([1, 5, 7]), others[torch.randperm(17)[:5]]])
+        estimate = contrastive_imitation_loss(context, supervision, keys, scale, None, primitives[sample], sample, 20)
+        estimates.append(estimate)
+    assert torch.stack(estimates).mean().item() == pytest.approx(full, rel=0.01)
+    unweighted = contrastive_imitation_loss(context, supervision, keys, scale, None, primitives[sample], sample)
+    assert unweighted.item() != pytest.approx(full, rel=0.05), "the test must tell a weighted sample from a plain one"
+
+
 def test_free_form_keys_never_name_a_primitive_column():
     keys = motion_keys_from(torch.tensor([-1, 3]), torch.tensor([[0.03, 0.0], [0.1, 0.0]]), num_primitives=58)
     assert keys[1] == 3 and keys[0] >= 58

@@ -109,6 +109,26 @@ def test_training_forward_and_cache_invalidation(trained):
     assert not policy.backbone._text_cache, "loading weights must drop cached text embeddings"
 
 
+def test_a_primitive_sample_holds_the_batchs_own_primitives_and_a_draw_of_the_others(trained):
+    dataset, policy, preprocessor, _ = trained
+    batch = _batch(dataset, list(range(8)), preprocessor)
+    _, motion_ids = policy.supervision_targets(batch)
+    sampled = replace(policy.config, primitive_sample_size=20)
+    policy.config, config = sampled, policy.config
+    try:
+        draws = [policy._contrasted_primitive_ids(motion_ids) for _ in range(2)]
+        policy.train()
+        loss, info = policy.forward(batch)
+    finally:
+        policy.config = config
+    for ids in draws:
+        assert len(ids) == 20 == len(set(ids.tolist())) and set(motion_ids.tolist()) <= set(ids.tolist())
+    assert not torch.equal(*draws), "the other primitives are drawn anew each step"
+    assert loss.item() > 0 and info["contrastive_batch"] == 8
+    with pytest.raises(ConfigError, match="primitive_sample_size"):
+        ClipRTConfig(clip_model="clip-rt-tiny", device="cpu", contrast_primitives=False, primitive_sample_size=20)
+
+
 def test_select_action_returns_lookup_vectors_and_ranks(trained):
     dataset, policy, preprocessor, postprocessor = trained
     policy.eval()

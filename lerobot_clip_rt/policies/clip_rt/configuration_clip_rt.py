@@ -31,6 +31,11 @@ class ClipRTConfig(ClipBackboneConfig):
     # with the batch's supervisions. False is equation (3) as printed; see
     # docs/what_makes_cil_learn.md for why the default adds them.
     contrast_primitives: bool = True
+    # Contrast each step with this many primitives (the batch's own and a uniform draw of the
+    # others) instead of all; None contrasts all. For vocabularies of hundreds of texts (k-means
+    # on LIBERO: 1,310), whose text-tower pass would cost most of every step; the loss stays an
+    # unbiased estimate of contrasting all (lerobot_clip_rt.loss).
+    primitive_sample_size: int | None = None
     # Also score every frame's supervision text against all primitives (text rows, same keys),
     # so the text tower learns which phrasings name which primitive; needs contrast_primitives.
     align_supervision: bool = True
@@ -48,4 +53,8 @@ class ClipRTConfig(ClipBackboneConfig):
         if self.action_representation not in ("language", "tokens"):
             raise ConfigError(
                 f"action_representation must be 'language' or 'tokens', got '{self.action_representation}'"
+            )
+        if self.primitive_sample_size is not None and (not self.contrast_primitives or self.primitive_sample_size < 1):
+            raise ConfigError(
+                f"primitive_sample_size={self.primitive_sample_size} needs contrast_primitives=true and a size >= 1"
             )

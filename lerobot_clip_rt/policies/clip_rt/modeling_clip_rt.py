@@ -136,6 +136,20 @@ class ClipRTPolicy(ClipBackbonePolicy):
                 texts[i] = sample_paraphrase(pid, random) if self._has_paraphrases else self.vocabulary.texts[pid]
         return texts, torch.from_numpy(motion_ids).to(actions.device)
 
+    def _contrasted_primitive_ids(self, motion_ids: Tensor) -> Tensor:
+        """Ids of the primitives this step contrasts: all of them, or ``primitive_sample_size`` of
+        them holding every process's own (the positives) and a uniform draw of the others."""
+        count, size = len(self.scored_texts), self.config.primitive_sample_size
+        if size is None or size >= count:
+            return torch.arange(count, device=motion_ids.device)
+        (everyones,) = gather_batches(motion_ids)
+        own = everyones[(everyones >= 0) & (everyones < count)].unique()
+        left_out = torch.ones(count, dtype=torch.bool, device=motion_ids.device)
+        left_out[own] = False
+        others = left_out.nonzero().squeeze(1)
+        drawn = others[torch.randperm(len(others), device=others.device)[: max(size - len(own), 0)]]
+        return torch.cat([own, drawn]).sort().values
+
     def _describe_free_form(self, action: np.ndarray, row: int, batch: dict[str, Any]) -> str:
         """Words for a frame with no text whose action is no primitive: a one-axis free-form amount
         ("move left 7 cm" recorded through lerobot-record) is described as the translator reads it."""
@@ -152,24 +166,25 @@ class ClipRTPolicy(ClipBackbonePolicy):
             return self.backbone.logit_scale * 0.0, {"contrastive_batch": 0.0}
         texts, motion_ids = self.supervision_targets(batch)
         context = self.backbone.context(*self.embed(batch, for_loss=True))
-        scored = list(self.scored_texts) if self.config.contrast_primitives else []
+        primitive_ids = self._contrasted_primitive_ids(motion_ids) if self.config.contrast_primitives else None
+        scored = [self.scored_texts[i] for i in primitive_ids.tolist()] if primitive_ids is not None else []
         embeddings = F.normalize(self.backbone.encode_text(texts + scored), dim=-1)  # one text-tower pass
         supervision, primitives = embeddings[: len(texts)], (embeddings[len(texts) :] if scored else None)
         context, supervision, motion_ids, actions = gather_batches(context, supervision, motion_ids, batch[ACTION])
-        keys = motion_keys_from(motion_ids, actions, num_primitives=len(self.scored_texts))
-        loss = contrastive_imitation_loss(
-            context, supervision, keys, self.backbone.logit_scale, self.backbone.logit_bias, primitives
-        )
+        num_primitives = len(self.scored_texts)
+        keys = motion_keys_from(motion_ids, actions, num_primitives=num_primitives)
+        scale, bias = self.backbone.logit_scale, self.backbone.logit_bias
+        vocabulary = (primitives, primitive_ids, num_primitives)
+        loss = contrastive_imitation_loss(context, supervision, keys, scale, bias, *vocabulary)
         if primitives is not None and self.config.align_supervision:
-            loss = loss + contrastive_imitation_loss(
-                supervision, supervision, keys, self.backbone.logit_scale, self.backbone.logit_bias, primitives
-            )
+            loss = loss + contrastive_imitation_loss(supervision, supervision, keys, scale, bias, *vocabulary)
         with torch.no_grad():
             best = (context @ supervision.T).argmax(dim=1)
             accuracy = (keys[best] == keys).float().mean().item()
             metrics = {"retrieval_accuracy": accuracy, "logit_scale": self.backbone.logit_scale.exp().item()}
-            if primitives is not None:  # what inference does: the best of all primitives
-                metrics["primitive_accuracy"] = ((context @ primitives.T).argmax(dim=1) == keys).float().mean().item()
+            if primitives is not None:  # what inference does: the best of the primitives contrasted
+                chosen = primitive_ids[(context @ primitives.T).argmax(dim=1)]
+                metrics["primitive_accuracy"] = (chosen == keys).float().mean().item()
         # contrastive_batch: samples the loss compares (all processes' under accelerate launch)
         return loss, metrics | {"contrastive_batch": float(len(keys))}
 
