@@ -68,7 +68,11 @@ def contrastive_imitation_loss(
         column_keys = torch.cat([motion_keys, primitive_keys])
         full_width += num_primitives or len(primitives)
         drawn = ~torch.isin(primitive_keys, motion_keys)  # columns no row of the batch did
-        if full_width > len(columns) and drawn.any():
+        if full_width > len(columns):
+            if not drawn.any():
+                raise ValueError(
+                    "a sample of the primitives must hold one that no row did, to stand for those left out"
+                )
             represented = (full_width - len(supervision) - int((~drawn).sum())) / int(drawn.sum())
             weights = torch.cat([torch.ones(len(supervision), device=drawn.device), 1 + drawn * (represented - 1)])
     logits = pairwise_logits(context, columns, logit_scale, logit_bias)

@@ -76,6 +76,10 @@ def test_a_sample_of_the_primitives_estimates_the_whole_vocabularys_loss_without
     assert torch.stack(estimates).mean().item() == pytest.approx(full, rel=0.01)
     unweighted = contrastive_imitation_loss(context, supervision, keys, scale, None, primitives[sample], sample)
     assert unweighted.item() != pytest.approx(full, rel=0.05), "the test must tell a weighted sample from a plain one"
+    with pytest.raises(ValueError, match="no row did"):  # nothing would stand for the 17 left out
+        contrastive_imitation_loss(
+            context, supervision, keys, scale, None, primitives[[1, 5, 7]], torch.tensor([1, 5, 7]), 20
+        )
 
 
 def test_free_form_keys_never_name_a_primitive_column():

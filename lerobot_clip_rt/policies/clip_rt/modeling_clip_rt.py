@@ -138,7 +138,8 @@ class ClipRTPolicy(ClipBackbonePolicy):
 
     def _contrasted_primitive_ids(self, motion_ids: Tensor) -> Tensor:
         """Ids of the primitives this step contrasts: all of them, or ``primitive_sample_size`` of
-        them holding every process's own (the positives) and a uniform draw of the others."""
+        them holding every process's own (the positives) and a uniform draw of the others (at
+        least one, which stands for those left out in the loss)."""
         count, size = len(self.scored_texts), self.config.primitive_sample_size
         if size is None or size >= count:
             return torch.arange(count, device=motion_ids.device)
@@ -147,7 +148,7 @@ class ClipRTPolicy(ClipBackbonePolicy):
         left_out = torch.ones(count, dtype=torch.bool, device=motion_ids.device)
         left_out[own] = False
         others = left_out.nonzero().squeeze(1)
-        drawn = others[torch.randperm(len(others), device=others.device)[: max(size - len(own), 0)]]
+        drawn = others[torch.randperm(len(others), device=others.device)[: max(size - len(own), 1)]]
         return torch.cat([own, drawn]).sort().values
 
     def _describe_free_form(self, action: np.ndarray, row: int, batch: dict[str, Any]) -> str:
