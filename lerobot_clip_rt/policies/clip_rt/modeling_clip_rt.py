@@ -138,13 +138,12 @@ class ClipRTPolicy(ClipBackbonePolicy):
 
     def _contrasted_primitive_ids(self, motion_ids: Tensor) -> Tensor:
         """Ids of the primitives this step contrasts: all of them, or ``primitive_sample_size`` of
-        them holding every process's own (the positives) and a uniform draw of the others (at
-        least one, which stands for those left out in the loss)."""
+        them holding the global batch's own (``motion_ids``, the positives) and a uniform draw of
+        the others (at least one, which stands for those left out in the loss)."""
         count, size = len(self.scored_texts), self.config.primitive_sample_size
         if size is None or size >= count:
             return torch.arange(count, device=motion_ids.device)
-        (everyones,) = gather_batches(motion_ids)
-        own = everyones[(everyones >= 0) & (everyones < count)].unique()
+        own = motion_ids[(motion_ids >= 0) & (motion_ids < count)].unique()
         left_out = torch.ones(count, dtype=torch.bool, device=motion_ids.device)
         left_out[own] = False
         others = left_out.nonzero().squeeze(1)
@@ -166,12 +165,13 @@ class ClipRTPolicy(ClipBackbonePolicy):
         if len(batch[ACTION]) == 0 and not _distributed():  # nobody spoke during any of these frames
             return self.backbone.logit_scale * 0.0, {"contrastive_batch": 0.0}
         texts, motion_ids = self.supervision_targets(batch)
+        motion_ids, actions = gather_batches(motion_ids, batch[ACTION])  # every process's rows
         context = self.backbone.context(*self.embed(batch, for_loss=True))
         primitive_ids = self._contrasted_primitive_ids(motion_ids) if self.config.contrast_primitives else None
         scored = [self.scored_texts[i] for i in primitive_ids.tolist()] if primitive_ids is not None else []
         embeddings = F.normalize(self.backbone.encode_text(texts + scored), dim=-1)  # one text-tower pass
         supervision, primitives = embeddings[: len(texts)], (embeddings[len(texts) :] if scored else None)
-        context, supervision, motion_ids, actions = gather_batches(context, supervision, motion_ids, batch[ACTION])
+        context, supervision = gather_batches(context, supervision)
         num_primitives = len(self.scored_texts)
         keys = motion_keys_from(motion_ids, actions, num_primitives=num_primitives)
         scale, bias = self.backbone.logit_scale, self.backbone.logit_bias
