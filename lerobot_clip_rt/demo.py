@@ -58,6 +58,9 @@ class DemoConfig:
     # Extra objects besides those a task needs. CLIP-RT's fusion is additive (docs/design.md),
     # so the demo's default scenes hold only the task's own objects; None: the env's default.
     distractors: int | None = 0
+    # Point and pick: each scene's demos name this many of its objects in turn (clip-rt-teleop's
+    # --targets_per_scene), so that with distractors only the instruction tells them apart.
+    targets_per_scene: int = 1
     # Scripted language-teleop demos per task.
     demos_per_task: int = 60
     # STA trajectories per demo (the paper: 3).
@@ -111,7 +114,7 @@ def run_demo(config: DemoConfig) -> dict:
     stages = Stages(config.output, config.redo)
     size = config.image_size
     teleop = teleop_stage(stages, config.tasks, config.demos_per_task, config.seed, size, config.distractors, "1/6",
-                          config.workers)  # fmt: skip
+                          config.workers, config.targets_per_scene)  # fmt: skip
     sta = stages.run(
         "sta",
         lambda d: augment_demos(AugmentConfig(input=teleop, output=d, per_demo=config.sta_per_demo, seed=config.seed,

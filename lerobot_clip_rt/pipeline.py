@@ -67,13 +67,14 @@ def run_cli(command: list[str], log: Path, total: int | None, desc: str, extra_e
 
 def teleop_stage(
     stages: Stages, tasks: list[str], demos_per_task: int, seed: int, image_size: int, distractors: int | None,
-    number: str, workers: int,
+    number: str, workers: int, targets_per_scene: int = 1,
 ) -> Path:  # fmt: skip
     """The scripted operator's language teleop on ``tasks`` as stage ``teleop``; returns its folder."""
     return stages.run(
         "teleop",
         lambda d: collect(TeleopConfig(tasks=tasks, episodes=demos_per_task, operator="scripted", output=d, seed=seed,
-                                       image_size=image_size, distractors=distractors, workers=workers)),
+                                       image_size=image_size, distractors=distractors, workers=workers,
+                                       targets_per_scene=targets_per_scene)),
         title=f"{number} scripted language teleop, {demos_per_task} demos x {len(tasks)} tasks",
     )  # fmt: skip
 

@@ -298,10 +298,10 @@ class DemoReplay:
     steps end a few centimetres off, as they did when it was recorded."""
 
 
-def replay_demo(env: TabletopEnv, seed: int, actions: np.ndarray) -> DemoReplay:
-    """Replay a demo's actions in ``env`` from scene ``seed``, without rendering."""
+def replay_demo(env: TabletopEnv, seed: int, actions: np.ndarray, target: int = 0) -> DemoReplay:
+    """Replay a demo's actions in ``env`` from scene ``seed`` (and ``target``), without rendering."""
     env.render_observations = False
-    env.reset(seed=seed)
+    env.reset(seed=seed, options={"target": target})
     starts_open = env.robot.gripper_open
     held, touching, errors = [], [], []
     for action in actions:
@@ -339,6 +339,7 @@ def execute_in_sim(
     writer: EpisodeWriter,
     rng: random.Random,
     demo_errors: np.ndarray | None = None,
+    target: int = 0,
 ) -> ExecutionReport:
     """Replay an augmented trajectory from the demo's initial scene, recording each kept step.
 
@@ -348,7 +349,7 @@ def execute_in_sim(
     """
     try:
         env.render_observations = bool(steps) and steps[0].recorded
-        observation, _ = env.reset(seed=seed)
+        observation, _ = env.reset(seed=seed, options={"target": target})
         recorded = 0
         for i, step in enumerate(steps):
             supervision = supervision_for(step.action, rng) if step.recorded else None
@@ -449,7 +450,7 @@ def _augment_demo(
             task, observation_width=size, observation_height=size, episode_length=10_000, distractors=distractors
         )
     env = envs[task, distractors]
-    replay = replay_demo(env, meta["seed"], actions)
+    replay = replay_demo(env, meta["seed"], actions, meta.get("target", 0))
     open_and_low = fingers_open_and_low(demo, starts_open=replay.starts_open)
     positions = np.stack([s.prev_eef_pose[:3] for s in demo])
     counts["demos"] += 1
@@ -464,7 +465,8 @@ def _augment_demo(
         trajectory = augment(actions, rng, open_and_low, replay.held_and_low, positions, replay.touching)
         writer = EpisodeWriter(target, {**meta, "source": "augmented", "augments": str(directory), "sta_index": k})
         try:
-            report = execute_in_sim(env, meta["seed"], trajectory, writer, rng, replay.reached_errors)
+            report = execute_in_sim(env, meta["seed"], trajectory, writer, rng, replay.reached_errors,
+                                    meta.get("target", 0))  # fmt: skip
         except Exception as error:
             shutil.rmtree(target)
             raise RuntimeError(f"STA of {directory} failed ({error}); finished trajectories are kept, "

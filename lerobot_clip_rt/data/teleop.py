@@ -57,6 +57,9 @@ class TeleopConfig:
     image_size: int = 128
     # Extra objects besides the ones the task needs; None uses the task's default.
     distractors: int | None = None
+    # Point and pick: record each scene this many times, the instruction naming another of its
+    # objects each time, so that only the instruction tells the demos apart (the others: once).
+    targets_per_scene: int = 1
     # Scripted collection gives up on a task after this many failed episodes in a row.
     max_failures: int = 20
     # Scripted collection: tasks collected at once, one process each (the sim is single-threaded).
@@ -75,6 +78,8 @@ class TeleopConfig:
             raise ConfigError("--translator must be 'offline' or 'llm'")
         if self.workers < 1 or (self.workers > 1 and self.operator != "scripted"):
             raise ConfigError("--workers must be >= 1, and above 1 only with --operator=scripted")
+        if self.targets_per_scene < 1:
+            raise ConfigError("--targets_per_scene must be >= 1")
 
 
 class OperatorQuit(Exception):
@@ -135,21 +140,26 @@ def _collect_task(config: TeleopConfig, task_index: int, task: str) -> dict[str,
     folder = claim_task_folder(config.output, task_index, task)
     done = count_complete(folder)
     stats = {"kept": done, "existed": done, "failed": 0}
-    seed = config.seed * 100_000 + task_index * 10_000 + done
+    first_seed = config.seed * 100_000 + task_index * 10_000
+    env.reset(seed=first_seed)
+    targets = min(config.targets_per_scene, env.target_choices)
+    attempt = done  # attempts run through (scene, target) pairs: scene first_seed + attempt // targets
     progress = tqdm(total=config.episodes, initial=done, desc=f"teleop {task}", unit="episode", position=task_index)
     failures_in_a_row = 0
     try:
         while stats["kept"] < config.episodes:
             directory = next_free_episode(folder)
-            env.reset(seed=seed)
-            meta = {"task": task, "seed": seed, "distractors": config.distractors, "instruction": env.task_description}
+            seed, target = first_seed + attempt // targets, attempt % targets
+            env.reset(seed=seed, options={"target": target})
+            meta = {"task": task, "seed": seed, "target": target, "distractors": config.distractors,
+                    "instruction": env.task_description}  # fmt: skip
             writer = EpisodeWriter(directory, meta)
             try:
-                outcome = _run(config, env, translator, writer, seed)
+                outcome = _run(config, env, translator, writer, seed * targets + target)
             except (OperatorQuit, KeyboardInterrupt):
                 shutil.rmtree(directory)  # the unfinished episode; finished ones are kept
                 raise OperatorQuit from None
-            seed += 1
+            attempt += 1
             if config.operator == "scripted" and not outcome.success:
                 shutil.rmtree(directory)
                 stats["failed"] += 1
@@ -168,10 +178,10 @@ def _collect_task(config: TeleopConfig, task_index: int, task: str) -> dict[str,
 
 
 def _run(
-    config: TeleopConfig, env: TabletopEnv, translator: Translator, writer: EpisodeWriter, seed: int
+    config: TeleopConfig, env: TabletopEnv, translator: Translator, writer: EpisodeWriter, operator_seed: int
 ) -> EpisodeOutcome:
     if config.operator == "scripted":
-        operator = ScriptedOperator(random.Random(seed))
+        operator = ScriptedOperator(random.Random(operator_seed))
         operator.reset(env)
         return run_episode(env, lambda _: operator.next_supervision(env), translator, writer, operator.feedback,
                            env.episode_length)  # fmt: skip

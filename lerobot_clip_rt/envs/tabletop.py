@@ -77,9 +77,12 @@ class TabletopEnv(gym.Env):
         return self.episode.instruction if self.episode else ""
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        """``options={"target": k}`` names the scene's k-th object in the instruction (point and
+        pick; ``Task.name_object``): the same scene as with 0, another object to go to."""
         super().reset(seed=seed)
         self.robot.reset()
         self.episode = self.task.setup(self.robot, self.np_random, self.distractors)
+        self.task.name_object(self.episode, int((options or {}).get("target", 0)))
         self.robot.settle()
         self.steps = 0
         return self._observation(), self._info(clipped=False, reached_error=0.0)
@@ -140,6 +143,11 @@ class TabletopEnv(gym.Env):
 
     # ------------------------------------------------------------------------------ internals
 
+    @property
+    def target_choices(self) -> int:
+        """How many of the current scene's objects ``reset``'s ``target`` option can name."""
+        return len(self.episode.colors) if self.task.any_object_is_target else 1
+
     def _others(self) -> list[str]:
         return [b for b in self.episode.colors if b != self.episode.target]
 
@@ -173,15 +181,17 @@ def random_primitive(rng: random.Random) -> Callable[..., np.ndarray]:
 
 
 def count_successes(
-    env: TabletopEnv, act: Callable[[dict[str, Any], str], np.ndarray], episodes: int, first_seed: int
-) -> int:
-    """Episodes that ``act(observation, instruction) -> 8D action`` solves, on seeds ``first_seed + i``.
+    env: TabletopEnv, act: Callable[[dict[str, Any], str], np.ndarray], episodes: int, first_seed: int,
+    target: int = 0,
+) -> int:  # fmt: skip
+    """Episodes that ``act(observation, instruction) -> 8D action`` solves, on seeds ``first_seed + i``
+    (``target``: which object of each scene the instruction names, ``reset``'s option).
 
     Each episode runs until success or the env's step budget, as ``lerobot-eval`` does.
     """
     successes = 0
     for episode in range(episodes):
-        observation, _ = env.reset(seed=first_seed + episode)
+        observation, _ = env.reset(seed=first_seed + episode, options={"target": target})
         for _ in range(env.episode_length):
             observation, _, terminated, _, _ = env.step(act(observation, env.task_description))
             if terminated:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from lerobot_clip_rt.data.augmentation import (
     AugmentConfig,
@@ -310,3 +311,26 @@ def test_parallel_collection_and_sta_record_what_a_serial_run_does(collected, tm
             steps_a, steps_b = read_episode(a), read_episode(b)
             assert [s.supervision for s in steps_a] == [s.supervision for s in steps_b]
             np.testing.assert_array_equal([s.action for s in steps_a], [s.action for s in steps_b])
+
+
+def test_targets_per_scene_records_one_scene_for_each_object_and_sta_replays_each(tmp_path):
+    """Three point demos of one scene, each naming another of its objects and ending over it; STA
+    replays each in its own scene and target, so every augmented trajectory still succeeds."""
+    collect(TeleopConfig(tasks=["point"], episodes=3, operator="scripted", image_size=32, distractors=2,
+                         targets_per_scene=3, output=tmp_path / "teleop"))  # fmt: skip
+    demos = episode_directories(tmp_path / "teleop")
+    metas = [episode_meta(d) for d in demos]
+    assert [m["seed"] for m in metas] == [metas[0]["seed"]] * 3 and [m["target"] for m in metas] == [0, 1, 2]
+    assert len({m["instruction"] for m in metas}) == 3
+    first_frames = [np.asarray(Image.open(read_episode(d)[0].image_path)) for d in demos]
+    assert all(np.array_equal(first_frames[0], frame) for frame in first_frames[1:])  # the same scene
+    env = TabletopEnv("point", observation_width=32, observation_height=32, distractors=2)
+    ends = []
+    for meta, demo in zip(metas, demos, strict=True):
+        env.reset(seed=meta["seed"], options={"target": meta["target"]})
+        assert env.task_description == meta["instruction"]
+        ends.append(read_episode(demo)[-1].eef_pose[:2])
+    assert min(np.linalg.norm(a - b) for i, a in enumerate(ends) for b in ends[i + 1 :]) > 0.05
+    counts = augment_demos(AugmentConfig(input=tmp_path / "teleop", output=tmp_path / "sta", per_demo=1,
+                                         image_size=32))  # fmt: skip
+    assert counts["kept"] == 3

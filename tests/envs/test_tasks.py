@@ -411,3 +411,19 @@ def test_the_cabinet_door_opens_only_when_its_handle_is_held_and_pulled():
     assert pull(close_on_handle=False) < np.radians(5), "open fingers slide off the handle"
     assert not env.task.success(env.robot, env.episode)
     env.close()
+
+
+def test_the_target_option_names_another_object_of_the_same_scene_where_any_would_do():
+    env = TabletopEnv("pick", observation_width=32, observation_height=32, distractors=2)
+    env.reset(seed=3)
+    poses = {b: env.robot.body_pose(b)[0].round(6).tolist() for b in env.episode.colors}
+    targets = set()
+    for k in range(env.target_choices):
+        env.reset(seed=3, options={"target": k})
+        assert {b: env.robot.body_pose(b)[0].round(6).tolist() for b in env.episode.colors} == poses
+        assert env.task_description == f"pick the {env.episode.describe(env.episode.target)}"
+        targets.add(env.episode.target)
+    assert targets == set(poses)
+    knock_over = TabletopEnv("knock_over", observation_width=32, observation_height=32, distractors=2)
+    with pytest.raises(ValueError, match="only the object it draws as its target"):
+        knock_over.reset(seed=3, options={"target": 1})

@@ -92,6 +92,9 @@ class Task:
     """Kinds on the table: the target first, then the reference, then distractors."""
     needed: int = 1
     """How many of ``objects`` the task itself uses (the rest are distractors)."""
+    any_object_is_target: bool = False
+    """Every object the scene holds would do as the target (point, pick), so the same scene can
+    be phrased naming any one of them (``name_object``)."""
 
     def setup(self, robot: TabletopRobot, rng: np.random.Generator, distractors: int | None = None) -> Episode:
         """Draw a scene; ``distractors`` caps the extra objects (None: the task's default)."""
@@ -111,6 +114,19 @@ class Task:
         self.prepare(robot, rng, episode, placed)
         episode.instruction = self.instruction(episode)
         return episode
+
+    def name_object(self, episode: Episode, index: int) -> None:
+        """Make the scene's ``index``-th object (in draw order) the target and rephrase the
+        instruction; 0 keeps the drawn target. The scene itself does not change."""
+        bodies = list(episode.colors)
+        if index == 0:
+            return
+        if not (self.any_object_is_target and 0 < index < len(bodies)):
+            why = "" if self.any_object_is_target else " (only the object it draws as its target)"
+            raise ValueError(f"'{self.name}' cannot name object {index} of a scene of {len(bodies)} objects{why}")
+        episode.target = bodies[index]
+        episode.reference = next(b for b in bodies if b != episode.target)
+        episode.instruction = self.instruction(episode)
 
     def prepare(
         self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
@@ -228,6 +244,19 @@ def cup_standing(robot: TabletopRobot, cup: str, upside_down: bool) -> bool:
 class CupTask(Task):
     """Base of the tasks on the plastic cup (the target): it stands upright or upside down, one time
     in two (``progress["upside_down"]``)."""
+
+    def name_object(self, episode: Episode, index: int) -> None:
+        """Make the scene's ``index``-th object (in draw order) the target and rephrase the
+        instruction; 0 keeps the drawn target. The scene itself does not change."""
+        bodies = list(episode.colors)
+        if index == 0:
+            return
+        if not (self.any_object_is_target and 0 < index < len(bodies)):
+            why = "" if self.any_object_is_target else " (only the object it draws as its target)"
+            raise ValueError(f"'{self.name}' cannot name object {index} of a scene of {len(bodies)} objects{why}")
+        episode.target = bodies[index]
+        episode.reference = next(b for b in bodies if b != episode.target)
+        episode.instruction = self.instruction(episode)
 
     def prepare(
         self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]

@@ -144,6 +144,7 @@ def _pull_out(env: TabletopEnv, sheet: str) -> Iterator[Reach | Gripper | Turn]:
 
 class PointTask(Task):
     name, max_steps = "point", 20
+    any_object_is_target = True
 
     def _kinds(self, rng: np.random.Generator) -> tuple[str, ...]:
         target = str(rng.choice(["cup", "dice"]))
@@ -165,6 +166,7 @@ class PointTask(Task):
 
 class PickTask(Task):
     name, max_steps = "pick", 25
+    any_object_is_target = True
 
     def _kinds(self, rng: np.random.Generator) -> tuple[str, ...]:
         return (str(rng.choice(["cup", "dice"])), "dice", "cup")
