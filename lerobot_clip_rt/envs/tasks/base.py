@@ -245,19 +245,6 @@ class CupTask(Task):
     """Base of the tasks on the plastic cup (the target): it stands upright or upside down, one time
     in two (``progress["upside_down"]``)."""
 
-    def name_object(self, episode: Episode, index: int) -> None:
-        """Make the scene's ``index``-th object (in draw order) the target and rephrase the
-        instruction; 0 keeps the drawn target. The scene itself does not change."""
-        bodies = list(episode.colors)
-        if index == 0:
-            return
-        if not (self.any_object_is_target and 0 < index < len(bodies)):
-            why = "" if self.any_object_is_target else " (only the object it draws as its target)"
-            raise ValueError(f"'{self.name}' cannot name object {index} of a scene of {len(bodies)} objects{why}")
-        episode.target = bodies[index]
-        episode.reference = next(b for b in bodies if b != episode.target)
-        episode.instruction = self.instruction(episode)
-
     def prepare(
         self, robot: TabletopRobot, rng: np.random.Generator, episode: Episode, placed: dict[str, np.ndarray]
     ) -> None:
