@@ -76,6 +76,11 @@ class TabletopEnv(gym.Env):
         """The episode's instruction; LeRobot's eval loop passes it to the policy as ``task``."""
         return self.episode.instruction if self.episode else ""
 
+    @property
+    def target_choices(self) -> int:
+        """How many of the current scene's objects ``reset``'s ``target`` option can name."""
+        return len(self.episode.colors) if self.task.any_object_is_target else 1
+
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         """``options={"target": k}`` names the scene's k-th object in the instruction (point and
         pick; ``Task.name_object``): the same scene as with 0, another object to go to."""
@@ -142,11 +147,6 @@ class TabletopEnv(gym.Env):
         self.robot.close()
 
     # ------------------------------------------------------------------------------ internals
-
-    @property
-    def target_choices(self) -> int:
-        """How many of the current scene's objects ``reset``'s ``target`` option can name."""
-        return len(self.episode.colors) if self.task.any_object_is_target else 1
 
     def _others(self) -> list[str]:
         return [b for b in self.episode.colors if b != self.episode.target]
