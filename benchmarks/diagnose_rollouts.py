@@ -58,7 +58,8 @@ def main() -> None:
     solved = rolled_named = solved_named = 0
     for episode in range(args.episodes):
         seed = args.first_seed + episode
-        env.reset(seed=seed)
+        if args.every_target:
+            env.reset(seed=seed)  # to count the scene's objects
         for target in range(env.target_choices if args.every_target else 1):
             policy.reset()
             chosen.clear()

@@ -450,7 +450,8 @@ def _augment_demo(
             task, observation_width=size, observation_height=size, episode_length=10_000, distractors=distractors
         )
     env = envs[task, distractors]
-    replay = replay_demo(env, meta["seed"], actions, meta.get("target", 0))
+    named = meta.get("target", 0)  # the object of the scene the demo's instruction names
+    replay = replay_demo(env, meta["seed"], actions, named)
     open_and_low = fingers_open_and_low(demo, starts_open=replay.starts_open)
     positions = np.stack([s.prev_eef_pose[:3] for s in demo])
     counts["demos"] += 1
@@ -465,8 +466,7 @@ def _augment_demo(
         trajectory = augment(actions, rng, open_and_low, replay.held_and_low, positions, replay.touching)
         writer = EpisodeWriter(target, {**meta, "source": "augmented", "augments": str(directory), "sta_index": k})
         try:
-            report = execute_in_sim(env, meta["seed"], trajectory, writer, rng, replay.reached_errors,
-                                    meta.get("target", 0))  # fmt: skip
+            report = execute_in_sim(env, meta["seed"], trajectory, writer, rng, replay.reached_errors, named)
         except Exception as error:
             shutil.rmtree(target)
             raise RuntimeError(f"STA of {directory} failed ({error}); finished trajectories are kept, "

@@ -141,8 +141,10 @@ def _collect_task(config: TeleopConfig, task_index: int, task: str) -> dict[str,
     done = count_complete(folder)
     stats = {"kept": done, "existed": done, "failed": 0}
     first_seed = config.seed * 100_000 + task_index * 10_000
-    env.reset(seed=first_seed)
-    targets = min(config.targets_per_scene, env.target_choices)
+    targets = 1
+    if config.targets_per_scene > 1:  # one reset shows how many objects the task's scenes hold
+        env.reset(seed=first_seed)
+        targets = min(config.targets_per_scene, env.target_choices)
     attempt = done  # attempts run through (scene, target) pairs: scene first_seed + attempt // targets
     progress = tqdm(total=config.episodes, initial=done, desc=f"teleop {task}", unit="episode", position=task_index)
     failures_in_a_row = 0

@@ -118,9 +118,9 @@ class Task:
     def name_object(self, episode: Episode, index: int) -> None:
         """Make the scene's ``index``-th object (in draw order) the target and rephrase the
         instruction; 0 keeps the drawn target. The scene itself does not change."""
-        bodies = list(episode.colors)
         if index == 0:
             return
+        bodies = list(episode.colors)
         if not (self.any_object_is_target and 0 < index < len(bodies)):
             why = "" if self.any_object_is_target else " (only the object it draws as its target)"
             raise ValueError(f"'{self.name}' cannot name object {index} of a scene of {len(bodies)} objects{why}")
