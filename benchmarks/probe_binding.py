@@ -91,8 +91,11 @@ def main() -> None:
     np.random.seed(args.seed)
 
     dataset = LeRobotDataset("local/probe", root=args.dataset)
-    frames = [dataset[i] for i in range(len(dataset))]
-    frames = [f for f in frames if f[TASK_KEY].startswith("point at") and int(f[MOTION_ID_KEY]) != NO_MOTION]
+    # Frames are chosen from the task and motion columns, so only the chosen ones decode an image.
+    point_tasks = [i for task, i in dataset.meta.tasks["task_index"].items() if task.startswith("point at")]
+    chosen = np.isin(np.asarray(dataset.hf_dataset["task_index"]), point_tasks)
+    chosen &= np.asarray(dataset.hf_dataset[MOTION_ID_KEY]) != NO_MOTION
+    frames = [dataset[int(i)] for i in np.flatnonzero(chosen)]
     if not frames:
         raise SystemExit(f"{args.dataset} holds no point frames with a primitive")
     images = torch.stack([f[IMAGE_KEY] for f in frames])
